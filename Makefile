@@ -1,0 +1,31 @@
+# Every target creates .venv first when it is missing.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+export JAX_PLATFORMS ?= cpu
+
+.PHONY: install train test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -d $(VENV) || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+train: $(STAMP)
+	$(BIN)/python -m rcjax.train env=walker-run $(ARGS)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 $(ARGS)
+
+lint: $(STAMP)
+	$(BIN)/ruff check rcjax envs experiments tests
+
+bench: $(STAMP)
+	$(BIN)/python -m experiments.bench_agent_steps $(ARGS)
+
+clean:
+	rm -rf $(VENV) runs

@@ -1,0 +1,49 @@
+"""Environments behind one contract (``envs.core``): ``envs.make(name)``.
+
+Names follow SPEC section 3: DM Control tasks as ``domain-task``,
+``mobile-robot`` and the ManiSkill3 tasks. Each family is imported lazily so
+that, say, the probe environments load without MuJoCo.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from envs.core import Env, EnvState
+
+__all__ = ["Env", "EnvState", "make", "names", "family"]
+
+# name -> (module, factory attribute). Filled in as the ports land.
+_REGISTRY: dict[str, tuple[str, str]] = {
+    "pendulum-swingup": ("envs.dmc.pendulum", "SwingUp"),
+    "walker-run": ("envs.dmc.walker", "Run"),
+    # Probe environments with known values (tests and debugging).
+    "probe-constant": ("envs.probes", "ConstantReward"),
+    "probe-action": ("envs.probes", "ActionReward"),
+    "probe-two-step": ("envs.probes", "TwoStep"),
+}
+
+
+def names(include_probes: bool = False) -> list[str]:
+    return [n for n in _REGISTRY if include_probes or not n.startswith("probe-")]
+
+
+def family(name: str) -> str:
+    """``dmc``, ``mobile_robot``, ``maniskill`` or ``probe``."""
+    if name.startswith("probe-"):
+        return "probe"
+    if name == "mobile-robot":
+        return "mobile_robot"
+    if name.endswith("MO-v1"):
+        return "maniskill"
+    return "dmc"
+
+
+def make(name: str, **overrides) -> Env:
+    """Builds the environment ``name``; unknown names fail with the allowed ones."""
+    if name not in _REGISTRY:
+        raise ValueError(
+            f"env={name!r} is not known; allowed: {', '.join(names(include_probes=True))}"
+        )
+    module, attr = _REGISTRY[name]
+    return getattr(importlib.import_module(module), attr)(**overrides)
