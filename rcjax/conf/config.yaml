@@ -1,0 +1,69 @@
+# rcjax defaults. `null` means "the environment family's paper default"
+# (SPEC section 1 table, rcjax/config.py FAMILY_DEFAULTS). Any leaf
+# hyper-parameter may be a list, e.g. w_target=[0.25,0.5,0.75]: each list is a
+# sweep axis, and all runs (seeds x lists) train in one vmapped program.
+
+env: walker-run            # see `envs.names()`
+algo: sac                  # sac | td3
+curriculum: rc             # rc (two-stage) | none (baseline: w = w_target from step 0)
+switch: convergence        # fixed | actor_fit | base_reward | convergence
+anneal: linear             # step | linear | cosine
+anneal_steps: 200000       # T_ann, env steps
+w_target: null             # target weight of r_aux, in [0, 1); list = sweep
+seeds: 1                   # how many seeds (vmapped)
+seed: 0                    # first seed
+total_steps: null          # env steps per run
+
+# Switch criteria (SPEC section 1)
+t_fixed: 500000
+gamma_fit: -50.0
+m_fit: 20
+gamma_rbase: 0.5
+eps_slope: 0.001
+m_slope: 10
+baseline_factor: 1.5
+smooth_window: 20
+slope_window: 75
+
+# Ablations at the switch
+reset_buffer: false
+reset_networks: false
+
+# Learner (paper appendix)
+hidden: [256, 256]
+batch_size: null
+buffer_capacity: 1000000
+replay_ratio: null         # gradient steps per env step
+chunk_steps: 1000          # env steps per chunk (then chunk_steps * replay_ratio updates)
+prefill_steps: 10000       # uniform-random steps before learning (the switch's baseline)
+gamma: 0.99
+tau: null                  # target <- tau * target + (1 - tau) * online
+lr_actor: 3.0e-4
+lr_critic: 3.0e-4
+lr_alpha: 3.0e-4           # SAC
+alpha_init: 1.0            # SAC
+policy_delay: 2            # TD3
+target_noise: 0.2          # TD3
+noise_clip: 0.5            # TD3
+expl_noise_start: null     # TD3 exploration sigma, annealed linearly ...
+expl_noise_end: null       # ... to this value ...
+expl_noise_steps: null     # ... over these env steps (0: constant)
+reset_pool: null           # fresh initial states drawn per chunk (null: enough for one chunk)
+
+# Running
+run_dir: runs/${env}/${now:%Y%m%d-%H%M%S}
+resume: null               # a run_dir to continue from its last checkpoint
+checkpoint_every: 50       # chunks; also written on Ctrl-C and at the end
+chunks_per_call: 1         # chunks per compiled call (host sees only their boundaries)
+tensorboard: true
+progress: true
+
+hydra:
+  run:
+    dir: ${rcjax_run_dir:${resume},${run_dir}}
+  sweep:
+    dir: multirun/${now:%Y%m%d-%H%M%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false
+  output_subdir: .hydra

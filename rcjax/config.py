@@ -1,0 +1,223 @@
+"""From the flat user config (Hydra) to a validated experiment.
+
+``resolve(flat)`` applies each environment family's paper defaults (SPEC
+section 1 table) to the keys left ``null``, checks every key and value, and
+expands list-valued leaf hyper-parameters and ``seeds`` into the runs of one
+vmapped sweep. The user's config is never mutated: the resolved one is new.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from rcjax import curriculum, sac, td3
+from rcjax.trainer import HParams, TrainConfig, default_reset_pool
+
+
+class ConfigError(ValueError):
+    """A bad key or value; the message is one line naming the allowed values."""
+
+
+# SPEC section 1, hyper-parameter table, per environment family.
+FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
+    "dmc": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=2_000_000,
+                w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0),
+    "mobile_robot": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=1_000_000,
+                         w_target=0.5, expl_noise_start=0.9, expl_noise_end=0.1,
+                         expl_noise_steps=250_000),
+    "maniskill": dict(batch_size=1024, tau=0.99, replay_ratio=0.5, total_steps=2_000_000,
+                      w_target=0.25, expl_noise_start=0.1, expl_noise_end=0.1,
+                      expl_noise_steps=0),
+    "probe": dict(batch_size=64, tau=0.995, replay_ratio=1.0, total_steps=20_000,
+                  w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0),
+}
+
+CHOICES = {
+    "algo": ("sac", "td3"),
+    "curriculum": ("rc", "none"),
+    "switch": ("fixed", "actor_fit", "base_reward", "convergence"),
+    "anneal": ("step", "linear", "cosine"),
+}
+
+# Leaf hyper-parameters: one value or a list (a sweep axis, vmapped).
+AGENT_LEAVES = {"sac": [f.name for f in dataclasses.fields(sac.SACParams)],
+                "td3": [f.name for f in dataclasses.fields(td3.TD3Params)]}
+CURRICULUM_LEAVES = [f.name for f in dataclasses.fields(curriculum.CurriculumParams)]
+LEAVES = sorted(set(AGENT_LEAVES["sac"]) | set(AGENT_LEAVES["td3"]) | set(CURRICULUM_LEAVES))
+
+# Everything else the CLI takes (one value each).
+STATIC_KEYS = [
+    "env", "algo", "curriculum", "switch", "anneal", "hidden", "policy_delay", "smooth_window",
+    "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity", "chunk_steps",
+    "replay_ratio", "prefill_steps", "reset_pool", "reset_buffer", "reset_networks",
+    "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
+    "chunks_per_call", "tensorboard", "progress",
+]
+KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated sweep: one static ``TrainConfig`` and ``N`` runs' leaves."""
+
+    env_name: str
+    env_kwargs: dict
+    train: TrainConfig
+    hparams: HParams  # batched: every leaf has shape [N]
+    runs: tuple[dict, ...]  # per run: index, seed and each swept value
+    seeds: np.ndarray  # [N] int
+    total_steps: int
+    settings: dict  # the fully resolved flat config (what config.yaml holds)
+
+    @property
+    def num_runs(self) -> int:
+        return len(self.runs)
+
+    def keys(self) -> jax.Array:
+        """One PRNG key per run, from its own seed (runs with equal seeds but
+        different swept values are paired on purpose)."""
+        return jax.vmap(jax.random.PRNGKey)(jnp.asarray(self.seeds, jnp.uint32))
+
+
+def _one_of(key: str, value: Any) -> str:
+    if value not in CHOICES[key]:
+        raise ConfigError(f"{key}={value!r} is not allowed; choose one of: "
+                          f"{', '.join(CHOICES[key])}")
+    return value
+
+
+def _int(key: str, value: Any, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        raise ConfigError(f"{key}={value!r} must be an integer >= {minimum}")
+    if value < minimum:
+        raise ConfigError(f"{key}={value!r} must be an integer >= {minimum}")
+    return int(value)
+
+
+def _floats(key: str, value: Any) -> list[float]:
+    values = list(value) if isinstance(value, (list, tuple)) else [value]
+    if not values:
+        raise ConfigError(f"{key}=[] needs at least one value")
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"{key}={v!r} must be a number (or a list of numbers)")
+    return [float(v) for v in values]
+
+
+def check_keys(keys) -> None:
+    unknown = sorted(set(keys) - set(KEYS))
+    if unknown:
+        raise ConfigError(f"unknown key {unknown[0]!r}; allowed keys: {', '.join(KEYS)}")
+
+
+def resolve(flat: dict) -> Experiment:
+    """Validates the flat config and builds the experiment it describes."""
+    check_keys(flat)
+    s = dict(flat)
+    missing = sorted(set(KEYS) - set(s))
+    if missing:
+        raise ConfigError(f"missing key {missing[0]!r}")
+    env_name = s["env"]
+    if env_name not in envs.names(include_probes=True):
+        raise ConfigError(f"env={env_name!r} is not known; allowed: "
+                          f"{', '.join(envs.names(include_probes=True))}")
+    for key, value in FAMILY_DEFAULTS[envs.family(env_name)].items():
+        if s.get(key) is None:
+            s[key] = value
+    algo = _one_of("algo", s["algo"])
+    _one_of("curriculum", s["curriculum"])
+    _one_of("switch", s["switch"])
+    _one_of("anneal", s["anneal"])
+    for key in LEAVES:
+        if s[key] is None:
+            raise ConfigError(f"{key} needs a value")
+
+    sweep = {key: _floats(key, s[key]) for key in AGENT_LEAVES[algo] + CURRICULUM_LEAVES}
+    for w in sweep["w_target"]:
+        if not 0.0 <= w < 1.0:
+            raise ConfigError(f"w_target={w} is outside [0, 1)")
+    for key in ("gamma",):
+        for v in sweep[key]:
+            if not 0.0 <= v < 1.0:
+                raise ConfigError(f"{key}={v} is outside [0, 1)")
+    for v in sweep["tau"]:
+        if not 0.0 <= v <= 1.0:
+            raise ConfigError(f"tau={v} is outside [0, 1]")
+
+    env = envs.make(env_name)
+    chunk_steps = _int("chunk_steps", s["chunk_steps"], 1)
+    total_steps = _int("total_steps", s["total_steps"], 1)
+    if total_steps % chunk_steps:
+        raise ConfigError(f"total_steps={total_steps} must be a multiple of "
+                          f"chunk_steps={chunk_steps}")
+    hidden = s["hidden"]
+    if isinstance(hidden, int):
+        hidden = [hidden]
+    hidden = tuple(_int("hidden", h, 1) for h in hidden)
+    if algo == "sac":
+        agent_cfg = sac.SACConfig(hidden=hidden)
+    else:
+        agent_cfg = td3.TD3Config(hidden=hidden, policy_delay=_int("policy_delay",
+                                                                   s["policy_delay"], 1))
+    try:
+        cur_cfg = curriculum.CurriculumConfig(
+            mode=s["curriculum"], switch=s["switch"], schedule=s["anneal"],
+            smooth_window=_int("smooth_window", s["smooth_window"], 1),
+            slope_window=_int("slope_window", s["slope_window"], 2),
+            m_fit=_int("m_fit", s["m_fit"], 1), m_slope=_int("m_slope", s["m_slope"], 1),
+        )
+        reset_pool = s["reset_pool"]
+        reset_pool = (default_reset_pool(chunk_steps, env.episode_length) if reset_pool is None
+                      else _int("reset_pool", reset_pool, 1))
+        replay_ratio = float(s["replay_ratio"])
+        if replay_ratio <= 0:
+            raise ConfigError(f"replay_ratio={replay_ratio} must be > 0")
+        train = TrainConfig(
+            algo=algo, agent=agent_cfg, curriculum=cur_cfg,
+            batch_size=_int("batch_size", s["batch_size"], 1),
+            buffer_capacity=_int("buffer_capacity", s["buffer_capacity"], 1),
+            chunk_steps=chunk_steps, replay_ratio=replay_ratio,
+            prefill_steps=_int("prefill_steps", s["prefill_steps"], 0),
+            reset_pool=reset_pool, reset_buffer=bool(s["reset_buffer"]),
+            reset_networks=bool(s["reset_networks"]),
+        )
+    except ConfigError:
+        raise
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    if total_steps < train.prefill_steps:
+        raise ConfigError(f"total_steps={total_steps} is shorter than "
+                          f"prefill_steps={train.prefill_steps}")
+
+    n_seeds = _int("seeds", s["seeds"], 1)
+    seed0 = _int("seed", s["seed"], 0)
+    swept = [k for k, v in sweep.items() if len(v) > 1]
+    runs, seeds, rows = [], [], []
+    for seed, combo in itertools.product(range(seed0, seed0 + n_seeds),
+                                         itertools.product(*sweep.values())):
+        values = dict(zip(sweep, combo))
+        runs.append({"run": len(runs), "seed": seed, "w_target": values["w_target"],
+                     **{k: values[k] for k in swept if k != "w_target"}})
+        seeds.append(seed)
+        rows.append(values)
+
+    def stacked(cls, names):
+        return cls(**{n: jnp.asarray([r[n] for r in rows], jnp.float32) for n in names})
+
+    params_cls = sac.SACParams if algo == "sac" else td3.TD3Params
+    hparams = HParams(agent=stacked(params_cls, AGENT_LEAVES[algo]),
+                      curriculum=stacked(curriculum.CurriculumParams, CURRICULUM_LEAVES))
+    if s["resume"] is not None:
+        s["run_dir"] = s["resume"]
+    return Experiment(
+        env_name=env_name, env_kwargs={}, train=train, hparams=hparams, runs=tuple(runs),
+        seeds=np.asarray(seeds), total_steps=total_steps, settings=s,
+    )

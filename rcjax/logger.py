@@ -1,0 +1,68 @@
+"""Per-chunk metrics: ``metrics.csv`` (one row per run and chunk) and TensorBoard."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+
+import numpy as np
+
+FIRST_COLUMNS = ["chunk", "step", "run", "seed", "w_target", "w", "phase", "t_switch",
+                 "r_base", "r_aux", "r_w_target", "episode_return", "episode_return_base",
+                 "success_rate"]
+
+
+class MetricsLog:
+    """Appends chunk metrics; on resume, drops rows past the checkpoint first."""
+
+    def __init__(self, run_dir: str, runs, tensorboard: bool = True, resume_chunk=None):
+        self.path = os.path.join(run_dir, "metrics.csv")
+        self.runs = list(runs)
+        self.columns = None
+        if resume_chunk is not None and os.path.exists(self.path):
+            with open(self.path, newline="") as f:
+                rows = list(csv.DictReader(f))
+            self.columns = list(rows[0].keys()) if rows else None
+            with open(self.path, "w", newline="") as f:
+                if self.columns:
+                    writer = csv.DictWriter(f, self.columns)
+                    writer.writeheader()
+                    writer.writerows(r for r in rows if int(r["chunk"]) <= resume_chunk)
+        elif os.path.exists(self.path):
+            os.remove(self.path)
+        self.writers = []
+        if tensorboard:
+            from tensorboardX import SummaryWriter
+
+            self.writers = [SummaryWriter(os.path.join(run_dir, "tb", f"run_{r['run']:03d}"))
+                            for r in self.runs]
+
+    def write(self, chunk_index: int, metrics: dict[str, np.ndarray]) -> None:
+        """``metrics``: name -> array [N] for chunk number ``chunk_index`` (1-based)."""
+        rows = []
+        for i, run in enumerate(self.runs):
+            row = {"chunk": chunk_index, **run}
+            row.update({k: _scalar(v[i]) for k, v in metrics.items()})
+            rows.append(row)
+        if self.columns is None:
+            rest = sorted(set(rows[0]) - set(FIRST_COLUMNS))
+            self.columns = [c for c in FIRST_COLUMNS if c in rows[0]] + rest
+            with open(self.path, "w", newline="") as f:
+                csv.DictWriter(f, self.columns).writeheader()
+        with open(self.path, "a", newline="") as f:
+            csv.DictWriter(f, self.columns, extrasaction="ignore").writerows(rows)
+        for writer, row in zip(self.writers, rows):
+            for k, v in row.items():
+                if k not in ("chunk", "run", "seed", "step") and isinstance(v, float) \
+                        and math.isfinite(v):
+                    writer.add_scalar(k, v, row["step"])
+
+    def close(self) -> None:
+        for w in self.writers:
+            w.close()
+
+
+def _scalar(x):
+    x = np.asarray(x).item()
+    return int(x) if isinstance(x, (bool, np.bool_)) else x

@@ -1,0 +1,232 @@
+"""``python -m rcjax.train env=walker-run [key=value ...]`` (Hydra CLI).
+
+Keys and their defaults: ``rcjax/conf/config.yaml``. The host only sees chunk
+boundaries: it logs, draws the progress bar and writes checkpoints there.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import time
+
+import jax
+import numpy as np
+import yaml
+
+import envs
+from rcjax.checkpoint import Checkpointer
+from rcjax.config import ConfigError, Experiment, check_keys, resolve
+from rcjax.logger import MetricsLog
+from rcjax.trainer import Runner
+
+# Keys a resumed run may change; everything else comes from its config.yaml.
+RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_every"}
+
+
+class _Interrupt:
+    """First Ctrl-C: finish the chunk, checkpoint, stop. Second: stop now."""
+
+    def __init__(self):
+        self.requested = False
+
+    def __enter__(self):
+        self.previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nrcjax: stopping after this chunk (Ctrl-C again to abort)", file=sys.stderr)
+
+    def __exit__(self, *exc):
+        signal.signal(signal.SIGINT, self.previous)
+
+
+def train(
+    exp: Experiment,
+    run_dir: str,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    tensorboard: bool = True,
+    checkpoint_every: int = 50,
+    chunks_per_call: int = 1,
+    stop_after_chunks: int | None = None,
+    runner: Runner | None = None,
+):
+    """Trains every run of ``exp``; returns ``(train_state, metrics_history)``.
+
+    ``metrics_history`` maps each metric to an array ``[chunks, N]`` of the
+    chunks run by this call. ``stop_after_chunks`` stops early (as Ctrl-C does)
+    once that many chunks are complete in total.
+    """
+    os.makedirs(run_dir, exist_ok=True)
+    cfg = exp.train
+    total_chunks = exp.total_steps // cfg.chunk_steps
+    for name, n in (("prefill", cfg.prefill_chunks), ("training", total_chunks - cfg.prefill_chunks)):
+        if n % chunks_per_call:
+            raise ConfigError(f"chunks_per_call={chunks_per_call} must divide the {n} {name} chunks")
+    env = envs.make(exp.env_name, **exp.env_kwargs)
+    runner = runner or Runner(cfg, env, chunks_per_call=chunks_per_call)
+    hp = exp.hparams
+    ts = runner.init(hp, exp.keys())
+    ckpt = Checkpointer(run_dir)
+    done = 0
+    if resume:
+        done, ts = ckpt.restore(ts)
+    else:
+        with open(os.path.join(run_dir, "config.yaml"), "w") as f:
+            yaml.safe_dump(exp.settings, f, sort_keys=False)
+    log = MetricsLog(run_dir, exp.runs, tensorboard=tensorboard,
+                     resume_chunk=done if resume else None)
+    bar = _progress_bar(exp, done, progress)
+    history: dict[str, list] = {}
+    t0, compile_s = time.perf_counter(), None
+    try:
+        with _Interrupt() as interrupt:
+            while done < total_chunks:
+                ts, metrics = runner.step(hp, ts, done)
+                metrics = jax.device_get(metrics)
+                if compile_s is None:
+                    compile_s = time.perf_counter() - t0
+                for c in range(chunks_per_call):
+                    done += 1
+                    chunk_metrics = {k: np.asarray(v[c]) for k, v in metrics.items()}
+                    log.write(done, chunk_metrics)
+                    for k, v in chunk_metrics.items():
+                        history.setdefault(k, []).append(v)
+                    _update_bar(bar, cfg.chunk_steps, chunk_metrics)
+                stop = interrupt.requested or (
+                    stop_after_chunks is not None and done >= stop_after_chunks)
+                if stop or done % checkpoint_every == 0 or done == total_chunks:
+                    ckpt.save(done, ts)
+                if stop:
+                    break
+    finally:
+        ckpt.wait()
+        ckpt.close()
+        log.close()
+        if bar is not None:
+            bar.close()
+    if done < total_chunks:
+        print(f"rcjax: stopped after {done} of {total_chunks} chunks; continue with "
+              f"resume={run_dir}", file=sys.stderr)
+    return ts, {k: np.stack(v) for k, v in history.items()}
+
+
+def _progress_bar(exp: Experiment, done: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=exp.total_steps, initial=done * exp.train.chunk_steps, unit="step",
+                unit_scale=True, dynamic_ncols=True,
+                desc=f"{exp.env_name} {exp.train.algo} x{exp.num_runs}")
+
+
+def _update_bar(bar, steps: int, m: dict) -> None:
+    if bar is None:
+        return
+    bar.set_postfix(w=f"{np.mean(m['w']):.3f}", phase1=f"{int(np.sum(m['phase']))}",
+                    r_base=f"{np.mean(m['r_base']):.3f}", refresh=False)
+    bar.update(steps)
+
+
+def summary(exp: Experiment, history: dict, last_steps: int = 50_000) -> str:
+    """Per run: the mean over the last ``last_steps`` steps (the paper's result)."""
+    n = max(1, min(len(history["r_base"]), math.ceil(last_steps / exp.train.chunk_steps)))
+    lines = [f"{'run':>4} {'seed':>4} {'w_target':>8} {'r_base':>8} {'r_w_target':>10} "
+             f"{'phase':>5} {'t_switch':>9}"]
+    for i, run in enumerate(exp.runs):
+        lines.append(
+            f"{i:>4} {run['seed']:>4} {run['w_target']:>8.3f} "
+            f"{history['r_base'][-n:, i].mean():>8.4f} {history['r_w_target'][-n:, i].mean():>10.4f} "
+            f"{int(history['phase'][-1, i]):>5} {int(history['t_switch'][-1, i]):>9}"
+        )
+    return "\n".join(lines)
+
+
+def _settings_from_hydra(cfg) -> tuple[dict, list[str]]:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+    from omegaconf import OmegaConf
+
+    settings = OmegaConf.to_container(cfg, resolve=True)
+    hc = HydraConfig.get()
+    if hc.mode == RunMode.MULTIRUN:
+        settings["run_dir"] = hc.runtime.output_dir
+    overridden = [o.split("=", 1)[0].lstrip("+~") for o in hc.overrides.task]
+    return settings, overridden
+
+
+def _resume_settings(settings: dict, overridden: list[str]) -> dict:
+    run_dir = settings["resume"]
+    path = os.path.join(run_dir, "config.yaml")
+    if not os.path.exists(path):
+        raise ConfigError(f"resume={run_dir!r} has no config.yaml (not an rcjax run directory)")
+    extra = sorted(set(overridden) - RESUMABLE)
+    if extra:
+        raise ConfigError(f"resume takes its config from {path}; {extra[0]!r} cannot change "
+                          f"(allowed with resume: {', '.join(sorted(RESUMABLE))})")
+    with open(path) as f:
+        saved = yaml.safe_load(f)
+    saved.update({k: settings[k] for k in overridden if k in RESUMABLE})
+    saved["resume"] = run_dir
+    return saved
+
+
+def _main(cfg) -> None:
+    settings, overridden = _settings_from_hydra(cfg)
+    if settings.get("resume") is not None:
+        settings = _resume_settings(settings, overridden)
+    exp = resolve(settings)
+    run_dir = exp.settings["run_dir"]
+    print(f"rcjax: {exp.num_runs} run(s) of {exp.env_name} ({exp.train.algo}, "
+          f"curriculum={settings['curriculum']}) on {jax.devices()[0].platform}; "
+          f"run_dir={run_dir}", file=sys.stderr)
+    _, history = train(
+        exp, run_dir, resume=settings.get("resume") is not None,
+        progress=bool(settings["progress"]), tensorboard=bool(settings["tensorboard"]),
+        checkpoint_every=int(settings["checkpoint_every"]),
+        chunks_per_call=int(settings["chunks_per_call"]),
+    )
+    if history:
+        print(summary(exp, history))
+
+
+def _precheck(argv: list[str]) -> None:
+    """Rejects unknown keys in one line, before Hydra prints its longer error."""
+    keys = [a.split("=", 1)[0] for a in argv if "=" in a and not a.startswith("-")]
+    check_keys(k for k in keys if not k.startswith(("hydra.", "+hydra", "hydra/")))
+
+
+def main() -> None:
+    import hydra
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("rcjax_run_dir"):
+        OmegaConf.register_new_resolver("rcjax_run_dir",
+                                        lambda resume, run_dir: resume or run_dir)
+
+    @hydra.main(config_path="conf", config_name="config", version_base=None)
+    def entry(cfg) -> None:
+        try:
+            _main(cfg)
+        except ConfigError as e:
+            print(f"rcjax: error: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
+
+    try:
+        _precheck(sys.argv[1:])
+    except ConfigError as e:
+        print(f"rcjax: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    entry()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,306 @@
+"""The compiled training loop (paper Algorithm 1, SPEC section 1).
+
+One *chunk* = collect ``chunk_steps`` env steps with the current policy, then
+``chunk_steps * replay_ratio`` gradient steps on the flexible buffer with the
+current ``w``, then record the chunk's metrics, check the switch and set ``w``
+for the next chunk. The whole of it, switch included, is one jitted function
+of an explicit ``TrainState``; ``Runner`` vmaps it over runs (seeds x leaf
+hyper-parameters such as ``w_target``) so a sweep is one program.
+
+The first ``prefill_steps`` are a uniform-random prefill without updates; its
+mean ``r_base`` is the convergence switch's random-policy baseline.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from envs.core import Env, EnvState
+from rcjax import buffer as rb
+from rcjax import curriculum, sac, td3
+
+ALGORITHMS = {"sac": sac, "td3": td3}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Static settings: they shape the program, so they are not vmapped."""
+
+    algo: str = "sac"
+    agent: Any = field(default_factory=sac.SACConfig)  # SACConfig | TD3Config
+    curriculum: curriculum.CurriculumConfig = field(default_factory=curriculum.CurriculumConfig)
+    batch_size: int = 128
+    buffer_capacity: int = 1_000_000
+    chunk_steps: int = 1000
+    replay_ratio: float = 1.0
+    prefill_steps: int = 10_000
+    reset_pool: int = 2
+    reset_buffer: bool = False
+    reset_networks: bool = False
+
+    def __post_init__(self):
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo={self.algo!r} is not allowed; choose one of: sac, td3")
+        if self.prefill_steps % self.chunk_steps:
+            raise ValueError(
+                f"prefill_steps={self.prefill_steps} must be a multiple of "
+                f"chunk_steps={self.chunk_steps}"
+            )
+        k = ALGORITHMS[self.algo].steps_per_update(self.agent)
+        if self.grad_steps % k:
+            raise ValueError(
+                f"chunk_steps * replay_ratio = {self.grad_steps} gradient steps per chunk "
+                f"must be a multiple of {k} (the {self.algo} update's step count)"
+            )
+        if self.buffer_capacity < self.chunk_steps:
+            raise ValueError(
+                f"buffer_capacity={self.buffer_capacity} must hold at least one chunk "
+                f"(chunk_steps={self.chunk_steps})"
+            )
+
+    @property
+    def grad_steps(self) -> int:
+        return int(round(self.chunk_steps * self.replay_ratio))
+
+    @property
+    def prefill_chunks(self) -> int:
+        return self.prefill_steps // self.chunk_steps
+
+
+@struct.dataclass
+class HParams:
+    """Leaf hyper-parameters of one run (vmapped: one value per run)."""
+
+    agent: Any  # SACParams | TD3Params
+    curriculum: curriculum.CurriculumParams
+
+
+@struct.dataclass
+class EpisodeStats:
+    """Running sums of the current episode, per reward term."""
+
+    r_base: jax.Array
+    r_aux: jax.Array
+    r_outcome: jax.Array
+    length: jax.Array
+
+    @classmethod
+    def zeros(cls):
+        z = jnp.zeros((), jnp.float32)
+        return cls(z, z, z, z)
+
+
+@struct.dataclass
+class TrainState:
+    agent: Any
+    buffer: rb.BufferState
+    curriculum: curriculum.CurriculumState
+    env_state: EnvState
+    pool: EnvState  # fresh initial states, [reset_pool, ...], refilled every chunk
+    pool_index: jax.Array  # int32: next pool entry to use
+    episode: EpisodeStats
+    step: jax.Array  # int32: env steps taken
+    key: jax.Array
+
+
+def init(cfg: TrainConfig, env: Env, hp: HParams, key: jax.Array) -> TrainState:
+    """A fresh run: networks, empty buffer, phase 0, one env reset."""
+    algo = ALGORITHMS[cfg.algo]
+    k_agent, k_env, k_pool, key = jax.random.split(key, 4)
+    return TrainState(
+        agent=algo.init(k_agent, env.observation_size, env.action_size, cfg.agent, hp.agent),
+        buffer=rb.init(cfg.buffer_capacity, env.observation_size, env.action_size),
+        curriculum=curriculum.init(cfg.curriculum, hp.curriculum),
+        env_state=env.reset(k_env),
+        pool=jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool)),
+        pool_index=jnp.zeros((), jnp.int32),
+        episode=EpisodeStats.zeros(),
+        step=jnp.zeros((), jnp.int32),
+        key=key,
+    )
+
+
+def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, random_actions: bool):
+    """``chunk_steps`` env steps; returns the state, the rows and per-step stats."""
+    algo = ALGORITHMS[cfg.algo]
+    w_target = hp.curriculum.w_target
+
+    def one_step(carry, xs):
+        env_state, pool_index, episode = carry
+        k, step = xs
+        if random_actions:
+            action = jax.random.uniform(k, (env.action_size,), minval=-1.0, maxval=1.0)
+        else:
+            action = algo.act(ts.agent, env_state.obs, k, cfg.agent, hp.agent, step=step)
+        nxt = env.step(env_state, action)
+        row = rb.Transitions(
+            obs=env_state.obs, action=action, r_base=nxt.r_base, r_aux=nxt.r_aux,
+            r_outcome=nxt.r_outcome, next_obs=nxt.obs, terminated=nxt.terminated,
+            truncated=nxt.truncated,
+        )
+        episode = EpisodeStats(
+            r_base=episode.r_base + nxt.r_base, r_aux=episode.r_aux + nxt.r_aux,
+            r_outcome=episode.r_outcome + nxt.r_outcome, length=episode.length + 1,
+        )
+        done = jnp.maximum(nxt.terminated, nxt.truncated) > 0
+        ended = {
+            "episodes": done.astype(jnp.float32),
+            "return_base": jnp.where(done, episode.r_base, 0.0),
+            "return_w_target": jnp.where(
+                done,
+                episode.r_outcome + (1 - w_target) * episode.r_base + w_target * episode.r_aux,
+                0.0,
+            ),
+            "success": jnp.where(done, nxt.info.get("success", 0.0), 0.0).astype(jnp.float32),
+        }
+        # Auto-reset from the pool drawn at the chunk start (SPEC section 3): a
+        # fresh start per episode without computing a reset on every step.
+        fresh = jax.tree.map(lambda p: p[pool_index % cfg.reset_pool], ts.pool)
+        env_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, nxt)
+        episode = jax.tree.map(lambda x: jnp.where(done, 0.0, x), episode)
+        pool_index = pool_index + done.astype(jnp.int32)
+        per_step = {"r_base": nxt.r_base, "r_aux": nxt.r_aux, "r_outcome": nxt.r_outcome}
+        return (env_state, pool_index, episode), (row, per_step, ended)
+
+    keys = jax.random.split(key, cfg.chunk_steps)
+    steps = ts.step + jnp.arange(cfg.chunk_steps, dtype=jnp.int32)
+    (env_state, _, episode), (rows, per_step, ended) = jax.lax.scan(
+        one_step, (ts.env_state, ts.pool_index, ts.episode), (keys, steps)
+    )
+    return env_state, episode, rows, per_step, ended
+
+
+def _learn(cfg: TrainConfig, hp: HParams, agent, buffer: rb.BufferState, w, key):
+    """``grad_steps`` updates on batches with ``r_w`` at the current ``w``."""
+    algo = ALGORITHMS[cfg.algo]
+    k = algo.steps_per_update(cfg.agent)
+
+    def one_update(agent, key):
+        k_sample, k_update = jax.random.split(key)
+        batch = rb.sample(buffer, k_sample, (k, cfg.batch_size), w)
+        return algo.update(agent, batch, k_update, cfg.agent, hp.agent)
+
+    agent, metrics = jax.lax.scan(one_update, agent, jax.random.split(key, cfg.grad_steps // k))
+    return agent, jax.tree.map(jnp.mean, metrics)
+
+
+def _chunk_metrics(hp, cur: curriculum.CurriculumState, step, per_step, ended, learn):
+    w_t = hp.curriculum.w_target
+    episodes = ended["episodes"].sum()
+
+    def per_episode(x):
+        return jnp.where(episodes > 0, x.sum() / jnp.maximum(episodes, 1.0), jnp.nan)
+
+    r_w_target = per_step["r_outcome"] + (1 - w_t) * per_step["r_base"] + w_t * per_step["r_aux"]
+    return {
+        "step": step,
+        "w": cur.w,
+        "phase": cur.phase,
+        "t_switch": cur.t_switch,
+        "r_base": per_step["r_base"].mean(),
+        "r_aux": per_step["r_aux"].mean(),
+        "r_w_target": r_w_target.mean(),
+        "episodes": episodes,
+        "episode_return": per_episode(ended["return_w_target"]),
+        "episode_return_base": per_episode(ended["return_base"]),
+        "success_rate": per_episode(ended["success"]),
+        **learn,
+    }
+
+
+def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: bool = False):
+    """One chunk of Algorithm 1 for one run: ``(ts, hp) -> (ts, metrics)``.
+
+    With ``prefill=True`` the actions are uniform-random, no update is made and
+    the chunk's mean ``r_base`` enters the random-policy baseline.
+    """
+    algo = ALGORITHMS[cfg.algo]
+    k_pool, k_collect, k_learn, k_reinit, key = jax.random.split(ts.key, 5)
+    pool = jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool))
+    ts = ts.replace(pool=pool, pool_index=jnp.zeros((), jnp.int32))
+
+    env_state, episode, rows, per_step, ended = _collect(cfg, env, hp, ts, k_collect, prefill)
+    buffer = rb.insert(ts.buffer, rows)
+    step = ts.step + cfg.chunk_steps
+    r_base_mean = per_step["r_base"].mean()
+
+    cur = ts.curriculum
+    if prefill:
+        agent = ts.agent
+        # Running mean over the prefill chunks (all of equal length).
+        n = (ts.step // cfg.chunk_steps).astype(jnp.float32)
+        cur = curriculum.set_baseline(cur, (cur.r_base_init * n + r_base_mean) / (n + 1))
+        # The same metric keys as a training chunk, as NaN: nothing was learnt.
+        shapes = jax.eval_shape(lambda: _learn(cfg, hp, ts.agent, buffer, cur.w, k_learn)[1])
+        learn = jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), shapes)
+        actor_fit = jnp.inf
+    else:
+        agent, learn = _learn(cfg, hp, ts.agent, buffer, cur.w, k_learn)
+        actor_fit = learn["actor_fit_loss"]
+
+    new_cur = curriculum.update(
+        cfg.curriculum, hp.curriculum, cur, step=step, r_base_mean=r_base_mean,
+        actor_fit_loss=actor_fit,
+    )
+    switched = new_cur.phase > cur.phase
+    if cfg.reset_buffer:
+        buffer = jax.tree.map(
+            lambda a, b: jnp.where(switched, a, b), rb.clear(buffer), buffer
+        )
+    if cfg.reset_networks:
+        fresh = algo.init(k_reinit, env.observation_size, env.action_size, cfg.agent, hp.agent)
+        agent = jax.tree.map(lambda a, b: jnp.where(switched, a, b), fresh, agent)
+
+    ts = ts.replace(
+        agent=agent, buffer=buffer, curriculum=new_cur, env_state=env_state,
+        episode=episode, step=step, key=key,
+    )
+    return ts, _chunk_metrics(hp, new_cur, step, per_step, ended, learn)
+
+
+def default_reset_pool(chunk_steps: int, episode_length: int) -> int:
+    """Enough fresh starts for every episode that can end within one chunk."""
+    return min(chunk_steps, math.ceil(chunk_steps / episode_length) + 1)
+
+
+class Runner:
+    """Compiled, vmapped entry points for ``N`` runs of one configuration.
+
+    ``init(hp, keys)``, ``prefill(hp, ts)`` and ``train(hp, ts)`` each take
+    and return batched pytrees (leading axis = run) and are traced once.
+    ``train`` runs ``chunks_per_call`` chunks in one ``lax.scan`` and returns
+    their metrics stacked as ``[chunks_per_call, N]``.
+    """
+
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        env: Env,
+        chunks_per_call: int = 1,
+        wrap: Callable[[Callable], Callable] = lambda f: f,
+    ):
+        self.cfg, self.env, self.chunks_per_call = cfg, env, chunks_per_call
+
+        def run_chunks(hp, ts, prefill):
+            def body(ts, _):
+                return jax.vmap(lambda h, s: chunk(cfg, env, h, s, prefill=prefill))(hp, ts)
+
+            return jax.lax.scan(body, ts, None, length=chunks_per_call)
+
+        self.init = jax.jit(wrap(jax.vmap(lambda hp, key: init(cfg, env, hp, key))))
+        self.prefill = jax.jit(wrap(lambda hp, ts: run_chunks(hp, ts, True)), donate_argnums=1)
+        self.train = jax.jit(wrap(lambda hp, ts: run_chunks(hp, ts, False)), donate_argnums=1)
+
+    def step(self, hp, ts, chunk_index: int):
+        """Runs the next ``chunks_per_call`` chunks starting at ``chunk_index``."""
+        if chunk_index < self.cfg.prefill_chunks:
+            if self.cfg.prefill_chunks % self.chunks_per_call:
+                raise ValueError("chunks_per_call must divide the number of prefill chunks")
+            return self.prefill(hp, ts)
+        return self.train(hp, ts)
