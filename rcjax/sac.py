@@ -75,7 +75,9 @@ def _optimisers(hp: SACParams):
     return optax.adam(hp.lr_actor), optax.adam(hp.lr_critic), optax.adam(hp.lr_alpha)
 
 
-def init(key: jax.Array, obs_size: int, action_size: int, cfg: SACConfig, hp: SACParams) -> SACState:
+def init(
+    key: jax.Array, obs_size: int, action_size: int, cfg: SACConfig, hp: SACParams
+) -> SACState:
     """Fresh networks, target = online critic, ``log_alpha = log(alpha_init)``."""
     k_actor, k_critic = jax.random.split(key)
     obs = jnp.zeros((1, obs_size), jnp.float32)

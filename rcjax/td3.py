@@ -42,7 +42,7 @@ class TD3Params:
     lr_critic: float = 3e-4
     expl_noise_start: float = 0.1
     expl_noise_end: float = 0.1
-    expl_noise_steps: float = 0.0  # linear anneal start -> end over this many env steps; 0: constant
+    expl_noise_steps: float = 0.0  # linear start -> end over these env steps; 0: constant
     target_noise: float = 0.2
     noise_clip: float = 0.5
 
@@ -80,7 +80,9 @@ def _action_size(actor_params) -> int:
     return mlp[last]["kernel"].shape[-1]
 
 
-def init(key: jax.Array, obs_size: int, action_size: int, cfg: TD3Config, hp: TD3Params) -> TD3State:
+def init(
+    key: jax.Array, obs_size: int, action_size: int, cfg: TD3Config, hp: TD3Params
+) -> TD3State:
     """Fresh networks; targets are copies of the online networks."""
     k_actor, k_critic = jax.random.split(key)
     obs = jnp.zeros((1, obs_size), jnp.float32)

@@ -15,6 +15,7 @@ from rcjax.types import Batch
 OBS, ACT, B = 3, 2, 6
 CFG = sac.SACConfig(hidden=(8,))
 LOG_2PI = math.log(2 * math.pi)
+update = jax.jit(sac.update, static_argnums=3)  # one compile serves every test
 
 
 # ---------------------------------------------------------------- numpy oracle
@@ -61,11 +62,12 @@ def np64(x):
 def perturb(params, key, scale=0.5):
     leaves, tree = jax.tree.flatten(params)
     keys = jax.random.split(key, len(leaves))
-    return jax.tree.unflatten(
-        tree, [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])
+    noisy = [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)]
+    return jax.tree.unflatten(tree, noisy)
 
 
-def make_state(hp=sac.SACParams(), seed=0):
+def make_state(hp=None, seed=0):
+    hp = sac.SACParams() if hp is None else hp
     k0, k1, k2, k3 = jax.random.split(jax.random.key(seed), 4)
     s = sac.init(k0, OBS, ACT, CFG, hp)
     return s.replace(actor_params=perturb(s.actor_params, k1),
@@ -95,7 +97,7 @@ def test_init_alpha_and_targets():
     np.testing.assert_allclose(jnp.exp(s.log_alpha), 0.5, rtol=1e-6)
     chex.assert_trees_all_equal(s.target_critic_params, s.critic_params)
     assert sac.steps_per_update(CFG) == sac.STEPS_PER_UPDATE == 1
-    _, m = sac.update(s, stack1(make_batch()), jax.random.key(1), CFG, hp)
+    _, m = update(s, stack1(make_batch()), jax.random.key(1), CFG, hp)
     np.testing.assert_allclose(m["alpha"], 0.5, rtol=1e-6)
     np.testing.assert_allclose(jnp.exp(sac.init(jax.random.key(0), OBS, ACT, CFG,
                                                 sac.SACParams()).log_alpha), 1.0)
@@ -172,7 +174,7 @@ def test_alpha_loss_value_and_gradient_sign():
 def test_alpha_decreases_when_entropy_above_target():
     hp = sac.SACParams(lr_alpha=1e-2)
     s = sac.init(jax.random.key(0), OBS, ACT, CFG, hp)
-    s2, m = sac.update(s, stack1(make_batch()), jax.random.key(1), CFG, hp)
+    s2, m = update(s, stack1(make_batch()), jax.random.key(1), CFG, hp)
     assert m["entropy"] > -ACT
     assert jnp.exp(s2.log_alpha) < 1.0
     np.testing.assert_allclose(s2.log_alpha, -1e-2, rtol=1e-3)  # Adam's first step is ~lr
@@ -181,36 +183,44 @@ def test_alpha_decreases_when_entropy_above_target():
 def test_update_is_critic_actor_alpha_polyak():
     hp = sac.SACParams(tau=0.9, lr_actor=1e-2, lr_critic=2e-2, lr_alpha=3e-2)
     s, batch, key = make_state(hp), make_batch(), jax.random.key(5)
-    new, m = sac.update(s, stack1(batch), key, CFG, hp)
-
-    k_c, k_a = jax.random.split(key)
-    (c_loss, c_aux), gc = jax.value_and_grad(sac.critic_loss, has_aux=True)(
-        s.critic_params, s.target_critic_params, s.actor_params, s.log_alpha, batch, k_c,
-        CFG, hp, ACT)
-    uc, _ = optax.adam(2e-2).update(gc, s.critic_opt_state)
-    critic = optax.apply_updates(s.critic_params, uc)
-    (a_loss, a_aux), ga = jax.value_and_grad(sac.actor_loss, has_aux=True)(
-        s.actor_params, critic, s.log_alpha, batch, k_a, CFG, ACT)
-    ua, _ = optax.adam(1e-2).update(ga, s.actor_opt_state)
-    actor = optax.apply_updates(s.actor_params, ua)
-    gt = jax.grad(sac.alpha_loss)(s.log_alpha, a_aux["log_prob"], -2.0)
-    ut, _ = optax.adam(3e-2).update(gt, s.alpha_opt_state)
-
-    chex.assert_trees_all_close(new.critic_params, critic, atol=1e-6)
-    chex.assert_trees_all_close(new.actor_params, actor, atol=1e-6)
-    np.testing.assert_allclose(new.log_alpha, s.log_alpha + ut, atol=1e-7)
+    new, m = update(s, stack1(batch), key, CFG, hp)
+    manual = jax.jit(_manual_update)(s, batch, key, hp)
+    chex.assert_trees_all_close(new, manual[0], atol=1e-6)
+    for name, value in manual[1].items():
+        np.testing.assert_allclose(m[name], value, atol=1e-6)
     # Polyak: target = tau * old_target + (1 - tau) * new_online
     expect = jax.tree.map(lambda t, o: 0.9 * np64(t) + 0.1 * np64(o),
                           s.target_critic_params, new.critic_params)
     chex.assert_trees_all_close(new.target_critic_params, expect, atol=1e-7)
-    np.testing.assert_allclose(m["critic_loss"], c_loss, atol=1e-6)
-    np.testing.assert_allclose(m["actor_loss"], a_loss, atol=1e-6)
-    np.testing.assert_allclose(m["actor_fit_loss"], a_aux["fit"], atol=1e-6)
-    np.testing.assert_allclose(m["q_mean"], c_aux["q_mean"], atol=1e-6)
-    np.testing.assert_allclose(m["entropy"], -a_aux["log_prob"], atol=1e-6)
     assert set(m) == {"critic_loss", "actor_loss", "actor_fit_loss", "q_mean", "alpha",
                       "entropy"}
     assert all(v.shape == () and v.dtype == jnp.float32 for v in m.values())
+
+
+def _manual_update(s, batch, key, hp):
+    """The documented order, spelled out: critic, actor on the new critic, alpha, Polyak."""
+    k_c, k_a = jax.random.split(key)
+    (c_loss, c_aux), gc = jax.value_and_grad(sac.critic_loss, has_aux=True)(
+        s.critic_params, s.target_critic_params, s.actor_params, s.log_alpha, batch, k_c,
+        CFG, hp, ACT)
+    uc, oc = optax.adam(2e-2).update(gc, s.critic_opt_state)
+    critic = optax.apply_updates(s.critic_params, uc)
+    (a_loss, a_aux), ga = jax.value_and_grad(sac.actor_loss, has_aux=True)(
+        s.actor_params, critic, s.log_alpha, batch, k_a, CFG, ACT)
+    ua, oa = optax.adam(1e-2).update(ga, s.actor_opt_state)
+    actor = optax.apply_updates(s.actor_params, ua)
+    gt = jax.grad(sac.alpha_loss)(s.log_alpha, a_aux["log_prob"], -2.0)
+    ut, ot = optax.adam(3e-2).update(gt, s.alpha_opt_state)
+
+    new = s.replace(
+        critic_params=critic, actor_params=actor, log_alpha=s.log_alpha + ut,
+        target_critic_params=jax.tree.map(lambda t, o: 0.9 * t + 0.1 * o,
+                                          s.target_critic_params, critic),
+        critic_opt_state=oc, actor_opt_state=oa, alpha_opt_state=ot)
+    metrics = {"critic_loss": c_loss, "actor_loss": a_loss, "actor_fit_loss": a_aux["fit"],
+               "q_mean": c_aux["q_mean"], "alpha": jnp.exp(s.log_alpha),
+               "entropy": -a_aux["log_prob"]}
+    return new, metrics
 
 
 def test_update_rejects_wrong_leading_axis():
@@ -239,7 +249,7 @@ def test_jit_vmap_over_state_and_hp():
                        gamma=jnp.full((n,), 0.99), tau=jnp.full((n,), 0.995),
                        alpha_init=jnp.array([1.0, 0.5, 0.1]))
     keys = jnp.stack([jax.random.key(0)] * n)
-    states = jax.vmap(lambda k, h: sac.init(k, OBS, ACT, CFG, h))(keys, hp)
+    states = jax.jit(jax.vmap(lambda k, h: sac.init(k, OBS, ACT, CFG, h)))(keys, hp)
     np.testing.assert_allclose(jnp.exp(states.log_alpha), [1.0, 0.5, 0.1], rtol=1e-6)
     batch = jax.tree.map(lambda x: jnp.stack([x] * n), stack1(make_batch()))
 
@@ -256,7 +266,7 @@ def test_jit_vmap_over_state_and_hp():
     assert not np.allclose(w[0], w[1]) and not np.allclose(w[1], w[2])
     # run 1 of the batched program equals the single-run update
     h1 = jax.tree.map(lambda x: x[1], hp)
-    single, ms = sac.update(jax.tree.map(lambda x: x[1], states),
+    single, ms = update(jax.tree.map(lambda x: x[1], states),
                             jax.tree.map(lambda x: x[1], batch), jax.random.key(9), CFG, h1)
     chex.assert_trees_all_close(jax.tree.map(lambda x: x[1], s1), single, atol=1e-6)
     chex.assert_trees_all_close(jax.tree.map(lambda x: x[1], m1), ms, atol=1e-6)
