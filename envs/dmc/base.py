@@ -47,7 +47,8 @@ from __future__ import annotations
 
 import importlib
 from collections import OrderedDict
-from typing import Any, Callable, ClassVar
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -192,7 +193,9 @@ class DMCEnv:
         else:
             n = self.control_timestep / dt
             if abs(n - round(n)) > 1e-8:
-                raise ValueError(f"control timestep {self.control_timestep} is not a multiple of {dt}")
+                raise ValueError(
+                    f"control timestep {self.control_timestep} is not a multiple of {dt}"
+                )
             self.n_sub_steps = int(round(n))
         self.episode_length = int(round(self.time_limit / (dt * self.n_sub_steps)))
 
@@ -387,6 +390,10 @@ class DMCEnv:
 
     def body_id(self, name: str) -> int:
         return self._id(mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def qpos_adr(self, joint: str) -> int:
+        """Index of joint ``joint``'s first entry in ``qpos``."""
+        return int(self.mj_model.jnt_qposadr[self._id(mujoco.mjtObj.mjOBJ_JOINT, joint)])
 
     def sensor_slice(self, name: str) -> slice:
         i = self._id(mujoco.mjtObj.mjOBJ_SENSOR, name)

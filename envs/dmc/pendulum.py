@@ -43,8 +43,7 @@ class SwingUp(DMCEnv):
         return mj_model
 
     def initialize_episode(self, key, physics):
-        hinge = int(self.mj_model.jnt_qposadr[mujoco.mj_name2id(
-            self.mj_model, mujoco.mjtObj.mjOBJ_JOINT, "hinge")])
+        hinge = self.qpos_adr("hinge")
         angle = jax.random.uniform(key, (), minval=-np.pi, maxval=np.pi)
         return physics.replace(qpos=physics.qpos.at[hinge].set(angle)), {}
 
