@@ -17,6 +17,16 @@ __all__ = ["Env", "EnvState", "make", "names", "family"]
 _REGISTRY: dict[str, tuple[str, str]] = {
     "pendulum-swingup": ("envs.dmc.pendulum", "SwingUp"),
     "walker-run": ("envs.dmc.walker", "Run"),
+    "walker-walk": ("envs.dmc.walker", "Walk"),
+    "cheetah-run": ("envs.dmc.cheetah", "Run"),
+    "reacher-easy": ("envs.dmc.reacher", "Easy"),
+    "reacher-hard": ("envs.dmc.reacher", "Hard"),
+    "finger-spin": ("envs.dmc.finger", "Spin"),
+    "finger-turn-easy": ("envs.dmc.finger", "TurnEasy"),
+    "finger-turn-hard": ("envs.dmc.finger", "TurnHard"),
+    "ball_in_cup-catch": ("envs.dmc.ball_in_cup", "Catch"),
+    "fish-upright": ("envs.dmc.fish", "Upright"),
+    "fish-swim": ("envs.dmc.fish", "Swim"),
     # Probe environments with known values (tests and debugging).
     "probe-constant": ("envs.probes", "ConstantReward"),
     "probe-action": ("envs.probes", "ActionReward"),

@@ -140,7 +140,9 @@ def resolve(flat: dict) -> Experiment:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")
 
-    sweep = {key: _floats(key, s[key]) for key in AGENT_LEAVES[algo] + CURRICULUM_LEAVES}
+    # w_target is the outermost axis after the seed, then the others in field order.
+    names = ["w_target"] + [k for k in AGENT_LEAVES[algo] + CURRICULUM_LEAVES if k != "w_target"]
+    sweep = {key: _floats(key, s[key]) for key in names}
     for w in sweep["w_target"]:
         if not 0.0 <= w < 1.0:
             raise ConfigError(f"w_target={w} is outside [0, 1)")

@@ -293,7 +293,7 @@ class Runner:
 
             return jax.lax.scan(body, ts, None, length=chunks_per_call)
 
-        self.init = jax.jit(wrap(jax.vmap(lambda hp, key: init(cfg, env, hp, key))))
+        self.init = jax.jit(jax.vmap(wrap(lambda hp, key: init(cfg, env, hp, key))))
         self.prefill = jax.jit(wrap(lambda hp, ts: run_chunks(hp, ts, True)), donate_argnums=1)
         self.train = jax.jit(wrap(lambda hp, ts: run_chunks(hp, ts, False)), donate_argnums=1)
 

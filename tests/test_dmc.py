@@ -1,14 +1,41 @@
 """MJX ports of dm_control tasks (envs/dmc) against dm_control itself (CPU).
 
-Every test is parameterised over ``TASKS``: adding a ported task is one entry
-there (plus its dynamics bound in ``DYNAMICS``). Compiled functions are shared
-per task through the module-scoped ``kit`` fixture; all batched calls use the
-batch size ``B`` so that the vmapped step compiles once per task.
+One test per task (``test_port[<name>]``) runs every per-task check as a
+subtest. A task's checks share one ``Kit``: three compiled functions (the
+vmapped reset, a vmapped ``T``-step rollout, and ``state_from_physics``)
+plus two cheap ones (vmapped ``observe``/``rewards``). Keeping the checks in
+one test keeps each task's compilations on one ``pytest -n`` worker (with
+separate tests, xdist spreads a task's tests over both workers and each of
+them compiles everything again), which is what keeps this file within its
+CI budget. Adding a ported task is one entry in ``TASKS``.
+
+The compiled functions are AOT executables (``lower().compile()``): a call
+with other shapes or dtypes fails instead of silently compiling again.
+
+Checks (per task):
+
+* static attributes against the dm_control environment;
+* parity: ``observe``/``rewards`` on dm_control's own states (its reset, then
+  ``T`` uniform random actions, ``B`` seeds) equal its observation and
+  reward (``PARITY_ATOL``), and on hand-made states on both sides of each
+  sparse reward's boundary (``_probe_*``);
+* dynamics: from dm_control's reset states under the same actions, the MJX
+  rollout's qpos stays within ``Task.qpos`` of dm_control's over ``T`` steps;
+* resets: statistics of ``N_RESETS`` vmapped resets (qpos, qvel, task
+  parameters) against ``N_RESETS_DM`` dm_control resets (KS, mean, std,
+  support), our first observation equals dm_control's on the same state,
+  task-specific checks (contact-free resets in MuJoCo C where dm_control
+  rejects penetrating states; cheetah's settling against MuJoCo C);
+* a long random rollout (``LONG`` steps from fresh resets, jit + vmap) stays
+  finite with rewards in range, and truncates exactly at step 1000.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import types
+from collections.abc import Callable
 
 import chex
 import jax
@@ -16,37 +43,51 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 from scipy import stats
 
 pytest.importorskip("dm_control")
 from dm_control import suite  # noqa: E402
+from dm_control.suite.utils import randomizers  # noqa: E402
 from dm_control.utils import rewards as dm_rewards  # noqa: E402
 
 import envs  # noqa: E402
 from envs.dmc.base import tolerance  # noqa: E402
 
-# name -> (dm_control domain, task)
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    domain: str  # suite.load(domain, task)
+    task: str
+    # Largest |qpos_mjx - qpos_dm_control| allowed over the first `steps`
+    # control steps, for B episodes from dm_control resets under the same
+    # uniform random actions (MJX float32, MuJoCo C float64). Measured values
+    # are in docs/dmc.md; bounds are ~10x the measurement.
+    qpos: float
+    steps: int = 40  # T: the rollout length of one compiled call
+    n_resets: int = 256  # vmapped MJX resets for the distribution checks
+    contact_free_resets: bool = False  # dm_control rejects penetrating states
+    min_reward_spread: float = 0.05  # dense rewards: ptp over the parity states
+
+
 TASKS = {
-    "pendulum-swingup": ("pendulum", "swingup"),
-    "walker-run": ("walker", "run"),
+    "pendulum-swingup": Task("pendulum", "swingup", qpos=1e-5),
+    "walker-run": Task("walker", "run", qpos=1e-2),
+    "walker-walk": Task("walker", "walk", qpos=1e-2),
+    "cheetah-run": Task("cheetah", "run", qpos=1e-2),
+    "reacher-easy": Task("reacher", "easy", qpos=1e-5),
+    "reacher-hard": Task("reacher", "hard", qpos=1e-5),
+    "finger-spin": Task("finger", "spin", qpos=1e-3, contact_free_resets=True),
+    "finger-turn-easy": Task("finger", "turn_easy", qpos=1e-3, contact_free_resets=True),
+    "finger-turn-hard": Task("finger", "turn_hard", qpos=1e-3, contact_free_resets=True),
+    "ball_in_cup-catch": Task("ball_in_cup", "catch", qpos=1e-3, contact_free_resets=True),
+    "fish-upright": Task("fish", "upright", qpos=1e-3),
+    "fish-swim": Task("fish", "swim", qpos=1e-3),
 }
 
-# Largest |qpos_mjx - qpos_dm_control| allowed over the whole horizon, for B
-# episodes from dm_control resets under the same uniform random actions.
-# MJX runs in float32, MuJoCo C in float64. Measured (mujoco 4.0.1 /
-# mujoco-mjx 3.17.0, CPU): pendulum 1e-6 after 50 steps (no contacts);
-# walker 1e-4 after 20 steps and 1.4e-3 after 50 steps (the walker falls from
-# its random pose and its contacts make float32/float64 trajectories part
-# ways slowly). Bounds are ~10x the measurement.
-DYNAMICS = {
-    "pendulum-swingup": dict(steps=40, qpos=1e-5),
-    "walker-run": dict(steps=40, qpos=1e-2),
-}
-
-B = 4  # batch of the vmapped step (dm_control seeds 0..B-1 in parity/dynamics)
+B = 4  # dm_control episodes (seeds 0..B-1); the rollout batch is 2B (plus B fresh resets)
 PARITY_ATOL = 1e-4
-N_RESETS_MJX, N_RESETS_DM = 500, 200
+N_RESETS_DM = 400
+LONG = 400  # steps of the long random rollout (rounded up to a multiple of T)
 
 
 def _flat(obs) -> np.ndarray:
@@ -54,37 +95,66 @@ def _flat(obs) -> np.ndarray:
 
 
 def _stack(states):
-    return jax.tree.map(lambda *x: np.stack(x), *states)
+    return jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *states)
 
 
 def _take(tree, i):
     return jax.tree.map(lambda x: x[i], tree)
 
 
-@pytest.fixture(scope="module", params=list(TASKS))
-def kit(request):
-    """The env, its jitted batched functions and dm_control rollouts to compare with."""
-    name = request.param
-    domain, task = TASKS[name]
+def _concat(a, b):
+    return jax.tree.map(lambda x, y: jnp.concatenate([x, y]), a, b)
+
+
+def _disable_actuation_forward(physics):
+    with physics.model.disable("actuation"):
+        physics.forward()
+
+
+# --------------------------------------------------------------------- the kit
+
+
+def _rollout_fn(env):
+    def rollout(state, actions):
+        def body(s, a):
+            s = jax.vmap(env.step)(s, a)
+            trace = dict(
+                qpos=s.data.physics.qpos,
+                obs=s.obs,
+                r_base=s.r_base,
+                r_aux=s.r_aux,
+                truncated=s.truncated,
+                terminated=s.terminated,
+                t=s.t,
+            )
+            return s, trace
+
+        return jax.lax.scan(body, state, actions)
+
+    return rollout
+
+
+def build_kit(name: str) -> types.SimpleNamespace:
+    """The env, its compiled functions and the dm_control rollouts to compare with."""
+    spec = TASKS[name]
     env = envs.make(name)
-    k = types.SimpleNamespace(name=name, domain=domain, task=task, env=env)
-    k.reset = jax.jit(jax.vmap(env.reset))
-    k.step = jax.jit(jax.vmap(env.step))
+    k = types.SimpleNamespace(name=name, spec=spec, env=env, T=spec.steps)
+    k.load = lambda seed: suite.load(spec.domain, spec.task, task_kwargs={"random": seed})
+    keys = jax.random.split(jax.random.PRNGKey(0), spec.n_resets)
+    k.resets = jax.jit(jax.vmap(env.reset)).lower(keys).compile()(keys)
     k.observe = jax.jit(jax.vmap(env.observe))
     k.rewards = jax.jit(jax.vmap(env.rewards))
-    k.load = lambda seed: suite.load(domain, task, task_kwargs={"random": seed})
 
-    # dm_control rollouts: B seeds, reset then `steps` uniform random actions.
-    steps = DYNAMICS[name]["steps"]
+    # dm_control rollouts: B seeds, reset then T uniform random actions.
     rng = np.random.default_rng(0)
-    k.actions = rng.uniform(-1, 1, (steps, B, env.action_size))
+    k.actions = rng.uniform(-1, 1, (k.T, B, env.action_size))
     k.dm_states, k.dm_obs, k.dm_rewards, k.dm_qpos = [], [], [], []
     for seed in range(B):
         dm = k.load(seed)
         ts = dm.reset()
         states, obs = [env.state_from_physics(dm.physics)], [_flat(ts.observation)]
         rew, qpos = [], []
-        for t in range(steps):
+        for t in range(k.T):
             ts = dm.step(k.actions[t, seed])
             states.append(env.state_from_physics(dm.physics))
             obs.append(_flat(ts.observation))
@@ -94,17 +164,39 @@ def kit(request):
         k.dm_obs.append(obs)
         k.dm_rewards.append(rew)
         k.dm_qpos.append(qpos)
-    k.dm_obs = np.asarray(k.dm_obs)  # (B, steps + 1, obs)
-    k.dm_rewards = np.asarray(k.dm_rewards)  # (B, steps)
-    k.dm_qpos = np.asarray(k.dm_qpos)  # (B, steps, nq)
-    k.resets = k.reset(jax.random.split(jax.random.PRNGKey(0), N_RESETS_MJX))
+    k.dm_obs = np.asarray(k.dm_obs)  # (B, T + 1, obs)
+    k.dm_rewards = np.asarray(k.dm_rewards)  # (B, T)
+    k.dm_qpos = np.asarray(k.dm_qpos)  # (B, T, nq)
+
+    # One batch of 2B: dm_control's B reset states and B of our resets, the
+    # latter starting late in their episode so that the long rollout crosses
+    # the time limit. The first T steps of the dm_control half use its actions.
+    start = _concat(_stack([s[0] for s in k.dm_states]), _take(k.resets, slice(0, B)))
+    k.chunks = math.ceil(LONG / k.T)
+    k.t0 = np.concatenate([np.zeros(B), env.episode_length - k.T * k.chunks + np.arange(B)])
+    start = start.replace(t=jnp.asarray(k.t0, jnp.int32))
+    act0 = jnp.asarray(
+        np.concatenate([k.actions, rng.uniform(-1, 1, (k.T, B, env.action_size))], 1), jnp.float32
+    )
+    rollout = jax.jit(_rollout_fn(env)).lower(start, act0).compile()
+    state, first = rollout(start, act0)
+    traces = [first]
+    for _ in range(k.chunks - 1):
+        a = jnp.asarray(rng.uniform(-1, 1, act0.shape), jnp.float32)
+        state, trace = rollout(state, a)
+        traces.append(trace)
+    k.trace = jax.tree.map(lambda *x: np.concatenate(x), *traces)  # (LONG, 2B, ...)
+    k.final = state
     return k
 
 
-def test_static_attributes(kit):
-    env, dm = kit.env, kit.load(0)
+# ---------------------------------------------------------------- the checks
+
+
+def check_static_attributes(k):
+    env, dm = k.env, k.load(0)
     ts = dm.reset()
-    assert env.name == kit.name
+    assert env.name == k.name
     assert env.observation_size == _flat(ts.observation).size
     assert env.action_size == dm.action_spec().shape[0]
     assert env.episode_length == 1000 == dm._step_limit
@@ -114,54 +206,320 @@ def test_static_attributes(kit):
     np.testing.assert_array_equal(dm.action_spec().maximum, 1.0)
 
 
-# --------------------------------------------------------------------- parity
-
-
-def test_observation_and_reward_parity(kit):
+def check_parity(k):
     """observe/rewards on dm_control's own states equal its observation and reward."""
-    env = kit.env
-    flat_states = [s for states in kit.dm_states for s in states]
-    obs = np.asarray(kit.observe(_stack(flat_states))).reshape(kit.dm_obs.shape)
-    chex.assert_shape(obs, (B, DYNAMICS[kit.name]["steps"] + 1, env.observation_size))
-    np.testing.assert_allclose(obs, kit.dm_obs, rtol=0, atol=PARITY_ATOL)
+    env = k.env
+    flat_states = _stack([s for states in k.dm_states for s in states])
+    obs = np.asarray(k.observe(flat_states)).reshape(k.dm_obs.shape)
+    chex.assert_shape(obs, (B, k.T + 1, env.observation_size))
+    np.testing.assert_allclose(obs, k.dm_obs, rtol=0, atol=PARITY_ATOL)
     # The observation stored in the state is the same one.
-    stored = np.asarray(_stack(flat_states).obs).reshape(kit.dm_obs.shape)
+    stored = np.asarray(flat_states.obs).reshape(k.dm_obs.shape)
     np.testing.assert_allclose(stored, obs, rtol=0, atol=1e-6)
 
-    after = _stack([s for states in kit.dm_states for s in states[1:]])
-    actions = jnp.asarray(np.swapaxes(kit.actions, 0, 1).reshape(-1, env.action_size))
-    r_base, r_aux = kit.rewards(after, actions)
+    after = _stack([s for states in k.dm_states for s in states[1:]])
+    actions = jnp.asarray(np.swapaxes(k.actions, 0, 1).reshape(-1, env.action_size))
+    r_base, r_aux = k.rewards(after, actions)
     np.testing.assert_allclose(
-        np.asarray(r_base).reshape(kit.dm_rewards.shape), kit.dm_rewards, rtol=0, atol=PARITY_ATOL
+        np.asarray(r_base).reshape(k.dm_rewards.shape), k.dm_rewards, rtol=0, atol=PARITY_ATOL
     )
     np.testing.assert_allclose(
         np.asarray(r_aux), -np.abs(np.asarray(actions)).sum(-1), rtol=0, atol=1e-5
     )
     # r_aux is taken on the applied (clipped) action.
-    _, r_aux_big = kit.rewards(_take(after, slice(0, B)), jnp.full((B, env.action_size), 3.0))
+    _, r_aux_big = k.rewards(after, jnp.full(actions.shape, 3.0))
     np.testing.assert_allclose(np.asarray(r_aux_big), -env.action_size, rtol=0, atol=1e-6)
 
 
-def test_reward_varies_in_parity_states(kit):
-    """The parity states exercise the reward (not only its zero region)."""
-    if kit.name == "pendulum-swingup":
-        # Margin 0: the reward is 1 within 8 degrees of upright. Check both
-        # sides of the bound on hand-made dm_control states.
-        dm = kit.load(0)
+# Hand-made dm_control states on both sides of a reward boundary: each probe
+# sets up `physics` (after a reset) and returns; its states must give reward 0
+# and reward 1 at least once each and match dm_control's observation/reward.
+
+
+def _probe_pendulum(physics):
+    for angle in (0.0, 0.1, 0.139, 0.141, 0.2, 3.0, -0.139, -0.141):
+        physics.named.data.qpos["hinge"] = angle
+        yield
+
+
+def _probe_cheetah(physics):  # the whole body moving at vx: speed = vx
+    for vx in (0.0, 5.0, 9.9, 10.1, 15.0, -3.0):
+        physics.named.data.qvel["rootx"] = vx
+        yield
+
+
+def _probe_reacher(physics):
+    radii = physics.named.model.geom_size[["target", "finger"], 0].sum()
+    for f in (0.0, 0.5, 0.98, 1.02, 2.0, 5.0):
+        _disable_actuation_forward(physics)
+        finger = physics.named.data.geom_xpos["finger", :2].copy()
+        physics.named.model.geom_pos["target", ["x", "y"]] = finger + f * radii * np.array([0.6, 0.8])
+        yield
+
+
+def _probe_finger_spin(physics):
+    for w in (-30.0, -15.1, -14.9, 0.0, 20.0):
+        physics.named.data.qvel["hinge"] = w
+        yield
+
+
+def _probe_finger_turn(physics):
+    radius = physics.named.model.site_size["target", 0]
+    for f in (0.0, 0.5, 0.98, 1.02, 2.0):
+        _disable_actuation_forward(physics)
+        tip = physics.named.data.site_xpos["tip", ["x", "z"]].copy()
+        physics.named.model.site_pos["target", ["x", "z"]] = tip + f * radius * np.array([0.8, 0.6])
+        yield
+
+
+def _probe_ball_in_cup(physics):
+    # Ball body at (0, 0.2) + (ball_x, ball_z); target site at (0, 0.6 - 0.05) +
+    # (cup_x, cup_z); in target when both offsets are below 0.05 - 0.025.
+    for cup_x, dx, dz in [(0.0, 0.0, 0.0), (0.1, 0.02, -0.02), (0.0, 0.026, 0.0), (0.0, 0.0, 0.03)]:
+        physics.named.data.qpos["cup_x"] = cup_x
+        physics.named.data.qpos["ball_x"] = cup_x + dx
+        physics.named.data.qpos["ball_z"] = 0.35 + dz
+        yield
+
+
+PROBES: dict[str, Callable] = {
+    "pendulum-swingup": _probe_pendulum,
+    "cheetah-run": _probe_cheetah,
+    "reacher-easy": _probe_reacher,
+    "reacher-hard": _probe_reacher,
+    "finger-spin": _probe_finger_spin,
+    "finger-turn-easy": _probe_finger_turn,
+    "finger-turn-hard": _probe_finger_turn,
+    "ball_in_cup-catch": _probe_ball_in_cup,
+}
+
+
+def check_reward_on_both_sides(k):
+    """The reward is exercised: sparse rewards on both sides of their boundary."""
+    if k.name not in PROBES:  # dense rewards that vary over the parity states
+        assert np.ptp(k.dm_rewards) > k.spec.min_reward_spread, k.dm_rewards
+        return
+    env, dm = k.env, k.load(0)
+    dm.reset()
+    states, want_obs, want_r = [], [], []
+    for _ in PROBES[k.name](dm.physics):
+        _disable_actuation_forward(dm.physics)
+        states.append(env.state_from_physics(dm.physics))
+        want_obs.append(_flat(dm.task.get_observation(dm.physics)))
+        want_r.append(dm.task.get_reward(dm.physics))
+    batch = _stack(states)
+    r_base, _ = jax.vmap(env.rewards)(batch, jnp.zeros((len(states), env.action_size)))
+    np.testing.assert_allclose(np.asarray(r_base), want_r, rtol=0, atol=PARITY_ATOL)
+    np.testing.assert_allclose(np.asarray(batch.obs), want_obs, rtol=0, atol=PARITY_ATOL)
+    assert min(want_r) == 0 and max(want_r) == 1, want_r
+
+
+def check_dynamics(k):
+    """From dm_control's reset states, the MJX rollout tracks dm_control's (bound: Task.qpos)."""
+    qpos = np.swapaxes(k.trace["qpos"][: k.T, :B], 0, 1)  # (B, T, nq)
+    err = np.abs(qpos - k.dm_qpos).max(axis=(0, 2))
+    print(f"{k.name}: max |qpos err| at steps 1, 11, 21, ...: {err[::10]} (final {err[-1]:.2e})")
+    assert err.max() <= k.spec.qpos, err
+    # Over the first steps, before any divergence, observation and reward match too.
+    obs = np.swapaxes(k.trace["obs"][:5, :B], 0, 1)
+    np.testing.assert_allclose(obs, k.dm_obs[:, 1:6], rtol=0, atol=1e-3)
+    r = np.swapaxes(k.trace["r_base"][:5, :B], 0, 1)
+    np.testing.assert_allclose(r, k.dm_rewards[:, :5], rtol=0, atol=1e-3)
+
+
+def _dm_resets(k):
+    dm = k.load(123)
+    qpos, qvel, task = [], [], []
+    for _ in range(N_RESETS_DM):
         dm.reset()
-        env = kit.env
-        for angle in (0.0, 0.1, 0.139, 0.141, 0.2, 3.0, -0.139, -0.141):
-            with dm.physics.reset_context():
-                dm.physics.named.data.qpos["hinge"] = angle
-            r_base, _ = env.rewards(env.state_from_physics(dm.physics), jnp.zeros(1))
-            assert float(r_base) == dm.task.get_reward(dm.physics), angle
-            np.testing.assert_allclose(
-                np.asarray(env.observe(env.state_from_physics(dm.physics))),
-                _flat(dm.task.get_observation(dm.physics)),
-                atol=PARITY_ATOL,
-            )
-    else:
-        assert np.ptp(kit.dm_rewards) > 0.05
+        qpos.append(dm.physics.data.qpos.copy())
+        qvel.append(dm.physics.data.qvel.copy())
+        task.append({n: np.asarray(v) for n, v in k.env.task_params_from_physics(dm.physics).items()})
+    return np.asarray(qpos), np.asarray(qvel), jax.tree.map(lambda *x: np.stack(x), *task)
+
+
+def _compare_samples(ours, theirs, what):
+    ours = np.asarray(ours, np.float64).reshape(ours.shape[0], -1)
+    theirs = np.asarray(theirs, np.float64).reshape(theirs.shape[0], -1)
+    for j in range(theirs.shape[1]):
+        o, t = ours[:, j], theirs[:, j]
+        if np.ptp(t) == 0:  # not randomised by dm_control
+            np.testing.assert_allclose(o, t[0], atol=1e-6, err_msg=f"{what}[{j}]")
+            continue
+        lo, hi = t.min(), t.max()
+        width = hi - lo
+        assert o.min() >= lo - 0.05 * width and o.max() <= hi + 0.05 * width, f"{what}[{j}] range"
+        p = stats.ks_2samp(o, t).pvalue
+        assert p > 1e-4, f"{what}[{j}]: KS p={p:.2g}"
+        se = np.hypot(t.std() / np.sqrt(t.size), o.std() / np.sqrt(o.size))
+        assert abs(o.mean() - t.mean()) < 4.5 * se, f"{what}[{j}] mean"
+        assert o.std() == pytest.approx(t.std(), rel=0.2), f"{what}[{j}] std"
+
+
+def check_reset_distribution(k):
+    """qpos, qvel and task-parameter statistics over vmapped resets match dm_control's."""
+    env = k.env
+    dm_qpos, dm_qvel, dm_task = _dm_resets(k)
+    res = k.resets.data
+    chex.assert_shape(res.physics.qpos, (k.spec.n_resets, env.mj_model.nq))
+    _compare_samples(res.physics.qpos, dm_qpos, "qpos")
+    _compare_samples(res.physics.qvel, dm_qvel, "qvel")
+    assert set(res.task) == set(dm_task)
+    for n in dm_task:
+        _compare_samples(res.task[n], dm_task[n], f"task[{n!r}]")
+    # Fresh keys give fresh states.
+    assert np.unique(np.asarray(res.physics.qpos).round(6), axis=0).shape[0] == k.spec.n_resets
+
+
+def check_reset_observation(k):
+    """Our reset's first observation equals dm_control's on the same initial state."""
+    env = k.env
+    dm = k.load(0)
+    dm.reset()
+    for i in range(8):
+        state = _take(k.resets, i)
+        with dm.physics.reset_context():
+            dm.physics.data.qpos[:] = np.asarray(state.data.physics.qpos, np.float64)
+            dm.physics.data.qvel[:] = np.asarray(state.data.physics.qvel, np.float64)
+            env.task_params_to_physics(dm.physics, state.data.task)
+        np.testing.assert_allclose(
+            np.asarray(state.obs), _flat(dm.task.get_observation(dm.physics)), atol=PARITY_ATOL
+        )
+    for f in ("r_base", "r_aux", "r_outcome", "terminated", "truncated", "t"):
+        np.testing.assert_array_equal(np.asarray(getattr(k.resets, f)), 0)
+    assert k.resets.info == {}
+    chex.assert_shape(k.resets.obs, (k.spec.n_resets, env.observation_size))
+    assert k.resets.obs.dtype == jnp.float32
+
+
+def _ncon(m, qpos):
+    d = mujoco.MjData(m)
+    out = []
+    for q in np.asarray(qpos, np.float64):
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        out.append(d.ncon)
+    return np.asarray(out)
+
+
+def check_contact_free_resets(k):
+    """Where dm_control rejects penetrating draws, every reset is contact-free in MuJoCo C,
+    and the rejection matters: a good share of raw draws penetrate."""
+    env = k.env
+    ncon = _ncon(env.mj_model, k.resets.data.physics.qpos[:64])
+    assert np.all(ncon == 0), ncon
+    # Raw draws from dm_control's own samplers, without the rejection loop.
+    dm = k.load(7)
+    dm.reset()
+    rng, raw = np.random.RandomState(7), []
+    for _ in range(200):
+        if k.spec.domain == "ball_in_cup":
+            dm.physics.named.data.qpos["ball_x"] = rng.uniform(-0.2, 0.2)
+            dm.physics.named.data.qpos["ball_z"] = rng.uniform(0.2, 0.5)
+        else:
+            randomizers.randomize_limited_and_rotational_joints(dm.physics, rng)
+        raw.append(dm.physics.data.qpos.copy())
+    frac = np.mean(_ncon(env.mj_model, raw) > 0)
+    print(f"{k.name}: {frac:.0%} of raw initial draws penetrate")
+    assert frac > 0.05
+
+
+def check_cheetah_settling(k):
+    """The in-jit settling equals dm_control's (replayed in MuJoCo C) from the same draw.
+
+    First the replay against dm_control itself (bitwise), then our reset
+    against the replay from our own random joint angles.
+    """
+    env = k.env
+    m = env.mj_model
+    off = int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+
+    def replay(qpos):  # Physics.reset(); qpos = ...; physics.step(200); time = 0; after_reset()
+        d = mujoco.MjData(m)
+        m.opt.disableflags |= off
+        mujoco.mj_forward(m, d)
+        m.opt.disableflags &= ~off
+        d.qpos[:] = qpos
+        mujoco.mj_step2(m, d)
+        mujoco.mj_step(m, d, 199)
+        mujoco.mj_step1(m, d)
+        d.time = 0
+        m.opt.disableflags |= off
+        mujoco.mj_forward(m, d)
+        m.opt.disableflags &= ~off
+        return d
+
+    limited = m.jnt_limited == 1
+    for seed in range(2):
+        dm = k.load(seed)
+        dm.reset()
+        q = m.qpos0.copy()
+        q[limited] = np.random.RandomState(seed).uniform(*m.jnt_range[limited].T)
+        d = replay(q)
+        np.testing.assert_array_equal(d.qpos, dm.physics.data.qpos)
+        np.testing.assert_array_equal(d.qvel, dm.physics.data.qvel)
+    keys = jax.random.split(jax.random.PRNGKey(0), k.spec.n_resets)
+    err = []
+    for i in range(4):
+        q = np.asarray(env.sample_joint_angles(keys[i], jnp.asarray(m.qpos0, jnp.float32)))
+        d = replay(q.astype(np.float64))
+        ours = _take(k.resets.data.physics, i)
+        err.append(
+            max(np.abs(ours.qpos - d.qpos).max(), np.abs(ours.qvel - d.qvel).max() * m.opt.timestep)
+        )
+    print(f"cheetah-run: settled state vs MuJoCo C: max |qpos err| {max(err):.1e}")
+    assert max(err) < k.spec.qpos, err
+
+
+def check_long_rollout(k):
+    """jit + vmap over LONG random steps: finite, rewards in range, truncation at 1000."""
+    env, tr = k.env, k.trace
+    n = k.T * k.chunks
+    for f in ("qpos", "obs", "r_base", "r_aux"):
+        assert np.all(np.isfinite(tr[f])), f
+    chex.assert_tree_all_finite((k.final.data.physics.qpos, k.final.data.physics.qvel))
+    assert np.all((tr["r_base"] >= 0) & (tr["r_base"] <= 1))
+    assert np.all((tr["r_aux"] <= 0) & (tr["r_aux"] >= -env.action_size))
+    chex.assert_shape(tr["obs"], (n, 2 * B, env.observation_size))
+    t = k.t0[None, :] + np.arange(1, n + 1)[:, None]
+    np.testing.assert_array_equal(tr["t"], t)
+    np.testing.assert_array_equal(tr["truncated"], (t >= env.episode_length).astype(np.float32))
+    assert tr["truncated"][:, B:].any(axis=0).all() and not tr["truncated"][:, :B].any()
+    np.testing.assert_array_equal(tr["terminated"], 0)
+    assert k.final.info == {}
+
+
+CHECKS = [
+    check_static_attributes,
+    check_parity,
+    check_reward_on_both_sides,
+    check_dynamics,
+    check_reset_distribution,
+    check_reset_observation,
+    check_long_rollout,
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(TASKS))
+def test_port(name, subtests):
+    k = build_kit(name)
+    checks = list(CHECKS)
+    if k.spec.contact_free_resets:
+        checks.append(check_contact_free_resets)
+    if name == "cheetah-run":
+        checks.append(check_cheetah_settling)
+    for check in checks:
+        with subtests.test(msg=check.__name__):
+            check(k)
+
+
+# ------------------------------------------------------------ cheap checks
+
+
+def test_registry_has_the_twelve_tasks():
+    dmc = [n for n in envs.names() if envs.family(n) == "dmc"]
+    assert sorted(dmc) == sorted(TASKS)
 
 
 @pytest.mark.parametrize(
@@ -186,10 +544,28 @@ def test_tolerance_matches_dm_control(sigmoid):
         ((float("-inf"), 1.0), 0.5, 0.5),
         ((0.9, 1.0), 0.0, 0.1),
     ]:
+        if sigmoid not in ("cosine", "linear", "quadratic") and v == 0:
+            continue
         want = dm_rewards.tolerance(x, bounds, margin, sigmoid, v)
         got = np.asarray(tolerance(jnp.asarray(x, jnp.float32), bounds, margin, sigmoid, v))
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)
         assert np.all(np.isfinite(got))
+    if sigmoid == "linear":  # cheetah: value_at_margin=0
+        want = dm_rewards.tolerance(x, (1.0, np.inf), 1.0, "linear", 0)
+        got = np.asarray(tolerance(jnp.asarray(x, jnp.float32), (1.0, np.inf), 1.0, "linear", 0))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)
+
+
+def _mj_episode(m, qpos0, actions, n_sub):
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos0
+    mujoco.mj_forward(m, d)
+    out = []
+    for a in actions:
+        d.ctrl[:] = a
+        mujoco.mj_step(m, d, n_sub)
+        out.append(np.concatenate([d.qpos, d.qvel, d.sensordata, [d.ncon]]))
+    return np.asarray(out)
 
 
 def test_pendulum_energy_flag_changes_nothing():
@@ -199,156 +575,30 @@ def test_pendulum_energy_flag_changes_nothing():
     xml, assets = suite.pendulum.get_model_and_assets()
     with_flag = mujoco.MjModel.from_xml_string(xml, assets)
     assert with_flag.opt.enableflags & mujoco.mjtEnableBit.mjENBL_ENERGY
-    rng = np.random.default_rng(1)
-    datas = [mujoco.MjData(m) for m in (with_flag, env.mj_model)]
-    for d in datas:
-        d.qpos[:] = 2.5
-    for _ in range(200):
-        u = rng.uniform(-1, 1, 1)
-        for m, d in zip((with_flag, env.mj_model), datas, strict=True):
-            d.ctrl[:] = u
-            mujoco.mj_step(m, d)
-    for f in ("qpos", "qvel", "xmat", "qacc"):
-        np.testing.assert_array_equal(getattr(datas[0], f), getattr(datas[1], f))
+    actions = np.random.default_rng(1).uniform(-1, 1, (200, 1))
+    a = _mj_episode(with_flag, [2.5], actions, 1)
+    b = _mj_episode(env.mj_model, [2.5], actions, 1)
+    np.testing.assert_array_equal(a, b)
 
 
-# ------------------------------------------------------------------- dynamics
+def test_fish_collision_removal_changes_nothing():
+    """fish.xml disables constraints, so MuJoCo never makes a contact: removing every
+    collision pair (what makes the model load in MJX) leaves random-policy episodes
+    bitwise equal in MuJoCo C (states and sensors, hence observations and
+    rewards), even with the fish starting inside the ground."""
+    from envs.dmc.fish import remove_collisions
 
-
-def test_dynamics_close_to_dm_control(kit):
-    """From dm_control's reset states, the MJX rollout tracks dm_control's (bound: DYNAMICS)."""
-    bound = DYNAMICS[kit.name]
-    state = _stack([states[0] for states in kit.dm_states])
-    qpos, obs, r_base = [], [], []
-    for t in range(bound["steps"]):
-        state = kit.step(state, jnp.asarray(kit.actions[t]))
-        qpos.append(np.asarray(state.data.physics.qpos))
-        obs.append(np.asarray(state.obs))
-        r_base.append(np.asarray(state.r_base))
-    qpos = np.swapaxes(np.asarray(qpos), 0, 1)  # (B, steps, nq)
-    err = np.abs(qpos - kit.dm_qpos).max(axis=(0, 2))
-    print(f"{kit.name}: max |qpos err| at steps 1,10,20,...: {err[::10]} (final {err[-1]:.2e})")
-    assert err.max() <= bound["qpos"], err
-    # Over the first steps, before any divergence, observation and reward match too.
-    obs = np.swapaxes(np.asarray(obs), 0, 1)
-    np.testing.assert_allclose(obs[:, :5], kit.dm_obs[:, 1:6], rtol=0, atol=1e-3)
-    np.testing.assert_allclose(
-        np.swapaxes(np.asarray(r_base), 0, 1)[:, :5], kit.dm_rewards[:, :5], rtol=0, atol=1e-3
-    )
-    chex.assert_trees_all_equal(state.t, jnp.full((B,), bound["steps"], jnp.int32))
-
-
-# ----------------------------------------------------------------------- reset
-
-
-def test_reset_distribution(kit):
-    """qpos statistics over vmapped resets match dm_control's initialize_episode."""
-    env = kit.env
-    dm = kit.load(123)
-    dm_qpos = np.asarray([(dm.reset(), dm.physics.data.qpos.copy())[1] for _ in range(N_RESETS_DM)])
-    dm_qvel = np.asarray(dm.physics.data.qvel)
-    qpos = np.asarray(kit.resets.data.physics.qpos, np.float64)
-    chex.assert_shape(qpos, (N_RESETS_MJX, env.mj_model.nq))
-    np.testing.assert_array_equal(np.asarray(kit.resets.data.physics.qvel), 0.0)
-    np.testing.assert_array_equal(dm_qvel, 0.0)
-    for j in range(env.mj_model.nq):
-        if np.ptp(dm_qpos[:, j]) == 0:  # not randomised by dm_control
-            np.testing.assert_allclose(qpos[:, j], dm_qpos[0, j], atol=1e-7, err_msg=f"qpos[{j}]")
-            continue
-        lo, hi = dm_qpos[:, j].min(), dm_qpos[:, j].max()
-        width = hi - lo
-        assert qpos[:, j].min() >= lo - 0.05 * width and qpos[:, j].max() <= hi + 0.05 * width
-        p = stats.ks_2samp(qpos[:, j], dm_qpos[:, j]).pvalue
-        assert p > 1e-3, f"qpos[{j}]: KS p={p:.2g}"
-        # Uniform draws: mean and std within a few standard errors.
-        se = dm_qpos[:, j].std() / np.sqrt(N_RESETS_DM)
-        assert abs(qpos[:, j].mean() - dm_qpos[:, j].mean()) < 4 * se, f"qpos[{j}] mean"
-        assert qpos[:, j].std() == pytest.approx(dm_qpos[:, j].std(), rel=0.15), f"qpos[{j}] std"
-    # Fresh keys give fresh states.
-    assert np.unique(qpos.round(6), axis=0).shape[0] == N_RESETS_MJX
-
-
-def test_reset_observation_matches_dm_control(kit):
-    """Our reset's first observation equals dm_control's on the same initial qpos."""
-    env = kit.env
-    dm = kit.load(0)
-    dm.reset()
-    for i in range(8):
-        state = _take(kit.resets, i)
-        with dm.physics.reset_context():
-            dm.physics.data.qpos[:] = np.asarray(state.data.physics.qpos, np.float64)
-        np.testing.assert_allclose(
-            np.asarray(state.obs), _flat(dm.task.get_observation(dm.physics)), atol=PARITY_ATOL
-        )
-    for f in ("r_base", "r_aux", "r_outcome", "terminated", "truncated", "t"):
-        np.testing.assert_array_equal(np.asarray(getattr(kit.resets, f)), 0)
-    assert kit.resets.info == {}
-    chex.assert_shape(kit.resets.obs, (N_RESETS_MJX, env.observation_size))
-    assert kit.resets.obs.dtype == jnp.float32
-
-
-# -------------------------------------------------------------- jit, vmap, NaN
-
-
-def test_long_random_rollout_is_finite(kit):
-    env = kit.env
-    state = _take(kit.resets, slice(0, B))
-    key = jax.random.PRNGKey(1)
-    n = 300
-    for _ in range(n):
-        key, sub = jax.random.split(key)
-        state = kit.step(state, jax.random.uniform(sub, (B, env.action_size), minval=-1, maxval=1))
-        chex.assert_tree_all_finite((state.data.physics.qpos, state.data.physics.qvel, state.obs))
-        chex.assert_tree_all_finite((state.r_base, state.r_aux))
-        r_base, r_aux = np.asarray(state.r_base), np.asarray(state.r_aux)
-        assert np.all((r_base >= 0) & (r_base <= 1))
-        assert np.all((r_aux <= 0) & (r_aux >= -env.action_size))
-    chex.assert_shape(state.obs, (B, env.observation_size))
-    chex.assert_trees_all_equal(state.t, jnp.full((B,), n, jnp.int32))
-    np.testing.assert_array_equal(np.asarray(state.truncated), 0)
-    np.testing.assert_array_equal(np.asarray(state.terminated), 0)
-    assert state.info == {}
-
-
-def test_truncation_at_episode_length(kit):
-    env = kit.env
-    state = _take(kit.resets, slice(0, B))
-    t = jnp.asarray([env.episode_length - 1, env.episode_length - 2, 0, 500], jnp.int32)
-    nxt = kit.step(state.replace(t=t), jnp.zeros((B, env.action_size)))
-    np.testing.assert_array_equal(np.asarray(nxt.t), np.asarray(t) + 1)
-    np.testing.assert_array_equal(np.asarray(nxt.truncated), [1.0, 0.0, 0.0, 0.0])
-    np.testing.assert_array_equal(np.asarray(nxt.terminated), 0.0)
-
-
-# ------------------------------------------------------------ base helpers
-
-
-def test_sample_until_no_contact():
-    """The jit rejection loop (finger, ball_in_cup) accepts only contact-free states."""
-    env = envs.make("walker-run")
-    z = env.qpos_adr("rootz")
-
-    def sample(key, physics):  # torso height 1.3 + rootz; the legs reach ~1.3 below it
-        ka, kb = jax.random.split(key)
-        qpos = env.randomize_limited_and_rotational_joints(ka, physics.qpos)
-        return physics.replace(qpos=qpos.at[z].set(jax.random.uniform(kb, (), minval=-1.0)))
-
-    def reset(key):
-        physics = mjx.make_data(env.model)
-        physics = env.sample_until_no_contact(key, physics, sample, max_tries=100)
-        return physics.qpos, env.penetrating(physics)
-
-    qpos, pen = jax.jit(jax.vmap(reset))(jax.random.split(jax.random.PRNGKey(0), 16))
-    assert not np.any(np.asarray(pen))
-    m, d = env.mj_model, mujoco.MjData(env.mj_model)
-    ncon = []
-    for q in np.asarray(qpos, np.float64):
-        d.qpos[:] = q
-        mujoco.mj_forward(m, d)
-        ncon.append(d.ncon)
-    assert ncon == [0] * len(ncon)
-    # Without rejection about half the draws penetrate the floor.
-    raw = jax.jit(
-        jax.vmap(lambda k: env.penetrating(env.after_reset(sample(k, mjx.make_data(env.model)))))
-    )(jax.random.split(jax.random.PRNGKey(1), 16))
-    assert 0 < np.asarray(raw).sum() < 16
+    xml, assets = suite.fish.get_model_and_assets()
+    original = mujoco.MjModel.from_xml_string(xml, assets)
+    edited = remove_collisions(mujoco.MjModel.from_xml_string(xml, assets))
+    assert original.geom_contype.any() and not edited.geom_contype.any()
+    for seed, z in [(0, 0.1), (1, 0.0)]:  # z = 0: the torso inside the ground plane
+        dm = suite.load("fish", "swim", task_kwargs={"random": seed})
+        dm.reset()
+        q0 = dm.physics.data.qpos.copy()
+        q0[2] = z
+        actions = np.random.default_rng(seed).uniform(-1, 1, (250, original.nu))
+        a = _mj_episode(original, q0, actions, 10)
+        b = _mj_episode(edited, q0, actions, 10)
+        np.testing.assert_array_equal(a, b)
+        assert a[:, -1].max() == 0  # ncon

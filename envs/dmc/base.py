@@ -175,11 +175,12 @@ class DMCEnv:
     """An MJX port of one dm_control suite task; see the module docstring."""
 
     domain: ClassVar[str]  # dm_control.suite.<domain>
-    task: ClassVar[str]  # suite.load(domain, task)
+    task: ClassVar[str]  # suite.load(domain, task); the name is domain-task, "_" -> "-" in task
     time_limit: ClassVar[float]  # seconds (dm_control's _DEFAULT_TIME_LIMIT)
     control_timestep: ClassVar[float | None] = None  # None: n_sub_steps = 1
 
     def __init__(self) -> None:
+        self.name = f"{self.domain}-{self.task.replace('_', '-')}"  # turn_easy: turn-easy
         module = importlib.import_module(f"dm_control.suite.{self.domain}")
         xml, assets = module.get_model_and_assets()
         mj_model = self.edit_model(mujoco.MjModel.from_xml_string(xml, assets))
@@ -199,7 +200,13 @@ class DMCEnv:
             self.n_sub_steps = int(round(n))
         self.episode_length = int(round(self.time_limit / (dt * self.n_sub_steps)))
 
-        self.name = f"{self.domain}-{self.task}"
+        m = mj_model
+        mask = np.zeros(int(m.nsensordata), bool)
+        for i in range(m.nsensor):
+            if m.sensor_needstage[i] == mujoco.mjtStage.mjSTAGE_ACC:
+                mask[m.sensor_adr[i] : m.sensor_adr[i] + m.sensor_dim[i]] = True
+        self._acc_sensor_mask = mask
+
         self.action_size = int(mj_model.nu)
         limited = mj_model.actuator_ctrllimited.astype(bool)
         lo, hi = mj_model.actuator_ctrlrange.T
@@ -227,8 +234,16 @@ class DMCEnv:
         raise NotImplementedError
 
     def task_params_from_physics(self, physics: Any) -> dict:
-        """Per-episode task parameters of a dm_control ``Physics`` (default: none)."""
+        """Per-episode task parameters of a dm_control ``Physics`` (default: none).
+
+        Read from where dm_control's ``initialize_episode`` writes them (the
+        model), as jnp float32 arrays with the keys of ``initialize_episode``.
+        """
         return {}
+
+    def task_params_to_physics(self, physics: Any, task: dict) -> None:
+        """The inverse of :meth:`task_params_from_physics`: write ``task`` into a
+        dm_control ``Physics`` (used to compare with dm_control; default: none)."""
 
     # ------------------------------------------------------------- contract
 
@@ -274,13 +289,19 @@ class DMCEnv:
         """An ``EnvState`` on the state of a dm_control ``Physics``.
 
         Copies qpos, qvel, act, ctrl, the solver's warm start and time, then
-        runs ``mj_forward`` in MJX (the derived quantities are MJX's own).
-        ``t`` is the step count implied by ``physics.data.time``.
+        runs ``mj_forward`` in MJX (the derived quantities are MJX's own),
+        except for acceleration-stage sensors (``touch``, ...), which are copied
+        too: after dm_control's step they describe the last substep's state
+        *before* integration (``mj_step2``; ``mj_step1`` does not recompute
+        them), which ``mj_forward`` on the new state cannot reproduce (MJX's
+        own step leaves them the same way). The task's per-episode parameters
+        come from :meth:`task_params_from_physics`. ``t`` is the step count
+        implied by ``physics.data.time``.
         """
         d = physics.data
         arrays = {
             k: jnp.asarray(np.asarray(getattr(d, k)), jnp.float32)
-            for k in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time")
+            for k in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time", "sensordata")
         }
         if not hasattr(self, "_from_arrays"):
             self._from_arrays = jax.jit(self._state_from_arrays)
@@ -289,8 +310,15 @@ class DMCEnv:
         return state.replace(t=jnp.asarray(t, jnp.int32))
 
     def _state_from_arrays(self, arrays: dict, task: dict) -> core.EnvState:
+        arrays = dict(arrays)
+        sensordata = arrays.pop("sensordata")
         physics = mjx.make_data(self.model).replace(**arrays)
         physics = mjx.forward(self.model, physics)
+        acc = np.flatnonzero(self._acc_sensor_mask)
+        if acc.size:
+            physics = physics.replace(
+                sensordata=physics.sensordata.at[acc].set(sensordata[acc])
+            )
         data = DMCData(physics=physics, task=task)
         return core.initial_state(data, self._observe(data))
 
@@ -390,6 +418,16 @@ class DMCEnv:
 
     def body_id(self, name: str) -> int:
         return self._id(mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def geom_id(self, name: str) -> int:
+        return self._id(mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    def site_id(self, name: str) -> int:
+        return self._id(mujoco.mjtObj.mjOBJ_SITE, name)
+
+    def dof_adr(self, joint: str) -> int:
+        """Index of joint ``joint``'s first entry in ``qvel``."""
+        return int(self.mj_model.jnt_dofadr[self._id(mujoco.mjtObj.mjOBJ_JOINT, joint)])
 
     def qpos_adr(self, joint: str) -> int:
         """Index of joint ``joint``'s first entry in ``qpos``."""

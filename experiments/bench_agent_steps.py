@@ -1,0 +1,90 @@
+"""Aggregate agent-steps/s of N vmapped runs (an agent-step = one env step plus
+one gradient step), at the paper's protocol: one env per run, batch 128,
+replay ratio 1, 2 x 256 MLPs, 1000-step chunks.
+
+    python -m experiments.bench_agent_steps --env walker-run --runs 1 8 32
+
+Compile time is reported apart from the steady state (the timed chunks run
+after one warm-up call). Writes a JSON file when ``--out`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+
+import envs
+from rcjax.config import resolve
+from rcjax.defaults import flat_defaults
+from rcjax.trainer import Runner
+
+
+def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: int,
+            chunks_per_call: int) -> dict:
+    exp = resolve(flat_defaults(env=env_name, algo=algo, seeds=runs, prefill_steps=1000,
+                                buffer_capacity=buffer_capacity,
+                                total_steps=1000 * (1 + chunks_per_call * (chunks + 1))))
+    env = envs.make(env_name)
+    runner = Runner(exp.train, env, chunks_per_call=chunks_per_call)
+    t = time.perf_counter()
+    ts = runner.init(exp.hparams, exp.keys())
+    ts, _ = runner.prefill(exp.hparams, ts)
+    jax.block_until_ready(ts)
+    init_s = time.perf_counter() - t
+    t = time.perf_counter()
+    ts, m = runner.train(exp.hparams, ts)  # compiles
+    jax.block_until_ready(ts)
+    compile_s = time.perf_counter() - t
+    t = time.perf_counter()
+    for _ in range(chunks):
+        ts, m = runner.train(exp.hparams, ts)
+    jax.block_until_ready(ts)
+    elapsed = time.perf_counter() - t
+    steps = runs * exp.train.chunk_steps * chunks_per_call * chunks
+    return {
+        "env": env_name, "algo": algo, "runs": runs, "batch_size": exp.train.batch_size,
+        "chunk_steps": exp.train.chunk_steps, "chunks_per_call": chunks_per_call,
+        "timed_chunks": chunks * chunks_per_call, "buffer_capacity": buffer_capacity,
+        "init_prefill_s": round(init_s, 2), "first_train_call_s": round(compile_s, 2),
+        "steady_s": round(elapsed, 3), "agent_steps_per_s": round(steps / elapsed, 1),
+        "agent_steps_per_s_per_run": round(steps / elapsed / runs, 1),
+        "r_base_last": float(m["r_base"].mean()),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", nargs="+", default=["walker-run"])
+    p.add_argument("--runs", type=int, nargs="+", default=[1, 8, 32])
+    p.add_argument("--algo", default="sac")
+    p.add_argument("--chunks", type=int, default=3, help="timed calls after the warm-up")
+    p.add_argument("--chunks-per-call", type=int, default=1)
+    p.add_argument("--buffer-capacity", type=int, default=1_000_000)
+    p.add_argument("--out", default=None)
+    args = p.parse_args()
+    device = jax.devices()[0]
+    results = []
+    for env_name in args.env:
+        for n in args.runs:
+            r = measure(env_name, n, args.algo, args.chunks, args.buffer_capacity,
+                        args.chunks_per_call)
+            r["device"] = getattr(device, "device_kind", device.platform)
+            r["jax"] = jax.__version__
+            results.append(r)
+            print(json.dumps(r), flush=True)
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(results, f, indent=1)
+    print(f"\n{'env':<18}{'algo':<5}{'N':>4}{'batch':>6}{'compile s':>10}"
+          f"{'agent-steps/s':>15}{'per run':>10}  device")
+    for r in results:
+        print(f"{r['env']:<18}{r['algo']:<5}{r['runs']:>4}{r['batch_size']:>6}"
+              f"{r['first_train_call_s']:>10.1f}{r['agent_steps_per_s']:>15.0f}"
+              f"{r['agent_steps_per_s_per_run']:>10.0f}  {r['device']}")
+
+
+if __name__ == "__main__":
+    main()

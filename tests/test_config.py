@@ -1,0 +1,82 @@
+"""Config resolution: paper defaults per family, sweeps, and one-line errors."""
+
+import numpy as np
+import pytest
+
+from rcjax.config import ConfigError, resolve
+from rcjax.defaults import flat_defaults
+
+
+def test_dm_control_gets_the_paper_defaults():
+    exp = resolve(flat_defaults(env="walker-run"))
+    assert exp.train.batch_size == 128
+    assert exp.train.replay_ratio == 1.0
+    assert exp.train.buffer_capacity == 1_000_000
+    assert exp.train.chunk_steps == 1000 and exp.train.prefill_steps == 10_000
+    assert exp.total_steps == 2_000_000
+    assert exp.train.agent.hidden == (256, 256)
+    assert exp.train.curriculum.switch == "convergence"
+    assert exp.train.curriculum.schedule == "linear"
+    hp = exp.hparams
+    np.testing.assert_allclose(hp.agent.tau, [0.995])
+    np.testing.assert_allclose(hp.agent.gamma, [0.99])
+    np.testing.assert_allclose(hp.agent.lr_actor, [3e-4])
+    np.testing.assert_allclose(hp.agent.alpha_init, [1.0])
+    np.testing.assert_allclose(hp.curriculum.w_target, [0.5])
+    np.testing.assert_allclose(hp.curriculum.anneal_steps, [200_000])
+    np.testing.assert_allclose(hp.curriculum.eps_slope, [0.001])
+    np.testing.assert_allclose(hp.curriculum.gamma_fit, [-50])
+
+
+def test_td3_defaults():
+    exp = resolve(flat_defaults(env="walker-run", algo="td3"))
+    assert exp.train.agent.policy_delay == 2
+    np.testing.assert_allclose(exp.hparams.agent.target_noise, [0.2])
+    np.testing.assert_allclose(exp.hparams.agent.noise_clip, [0.5])
+    np.testing.assert_allclose(exp.hparams.agent.expl_noise_start, [0.1])
+
+
+def test_an_override_beats_the_family_default():
+    exp = resolve(flat_defaults(env="walker-run", batch_size=256, tau=0.99))
+    assert exp.train.batch_size == 256
+    np.testing.assert_allclose(exp.hparams.agent.tau, [0.99])
+
+
+def test_seeds_and_lists_expand_into_vmapped_runs():
+    exp = resolve(flat_defaults(env="walker-run", seeds=3, w_target=[0.25, 0.5],
+                                lr_critic=[3e-4, 1e-3]))
+    assert exp.num_runs == 12
+    assert exp.hparams.curriculum.w_target.shape == (12,)
+    assert exp.runs[1] == {"run": 1, "seed": 0, "w_target": 0.25, "lr_critic": 1e-3}
+    assert sorted(set(exp.seeds.tolist())) == [0, 1, 2]
+    keys = np.asarray(exp.keys())
+    assert (keys[0] == keys[3]).all() and not (keys[0] == keys[4]).all()
+
+
+def test_the_config_is_not_mutated():
+    flat = flat_defaults(env="walker-run")
+    before = dict(flat)
+    resolve(flat)
+    assert flat == before
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (dict(env="walker-runn"), "env='walker-runn' is not known; allowed: "),
+    (dict(algo="ppo"), "algo='ppo' is not allowed; choose one of: sac, td3"),
+    (dict(curriculum="maybe"), "curriculum='maybe' is not allowed; choose one of: rc, none"),
+    (dict(switch="later"), "switch='later' is not allowed; choose one of: fixed, actor_fit"),
+    (dict(anneal="exp"), "anneal='exp' is not allowed; choose one of: step, linear, cosine"),
+    (dict(w_target=1.0), "w_target=1.0 is outside [0, 1)"),
+    (dict(w_target=[0.5, -0.1]), "w_target=-0.1 is outside [0, 1)"),
+    (dict(w_target="high"), "w_target='high' must be a number"),
+    (dict(gamma=1.5), "gamma=1.5 is outside [0, 1)"),
+    (dict(batch_size=0), "batch_size=0 must be an integer >= 1"),
+    (dict(total_steps=1500), "total_steps=1500 must be a multiple of chunk_steps=1000"),
+    (dict(prefill_steps=500), "prefill_steps=500 must be a multiple of chunk_steps=1000"),
+    (dict(bogus=1), "unknown key 'bogus'; allowed keys: "),
+])
+def test_bad_input_fails_with_one_line_naming_what_is_allowed(overrides, message):
+    with pytest.raises(ConfigError) as e:
+        resolve(flat_defaults(**{"env": "walker-run", **overrides}))
+    assert message in str(e.value)
+    assert "\n" not in str(e.value)
