@@ -179,7 +179,7 @@ def huber_slope(y: jax.Array, epsilon: float = 1.35, alpha: float = 1e-4) -> jax
     x = jnp.arange(n, dtype=jnp.float32)
     sx = float(np.std(np.arange(n)))
     xs = (x - (n - 1) / 2) / sx  # mean 0, std 1
-    eps, floor = float(epsilon), _SIGMA_FLOOR
+    eps, floor = epsilon, _SIGMA_FLOOR
 
     # Robust starting line (Tukey's resistant line through the medians of the outer thirds).
     # Subtracting the median first keeps the float32 residuals accurate for tiny variances.
@@ -216,8 +216,13 @@ def huber_slope(y: jax.Array, epsilon: float = 1.35, alpha: float = 1e-4) -> jax
         a = jnp.sort(jnp.abs(z - p[0] * xs - p[1]))
         cand = jnp.sqrt(jnp.cumsum(a * a) / jnp.where(denom > 0, denom, 1.0))
         cand = jnp.maximum(jnp.where(denom > 0, cand, floor), floor)
-        f = jax.vmap(lambda sg: loss(p.at[2].set(sg)))(cand)
-        return p.at[2].set(cand[jnp.argmin(f)])
+        # Compare loss minus its sigma-free part sum 2 eps |r|: a huge outlier would otherwise
+        # swamp the float32 differences between candidates.
+        def rel_loss(sg):
+            inlier = a <= eps * sg
+            return n * sg + jnp.sum(jnp.where(inlier, a * a / sg - 2 * eps * a, -sg * eps**2))
+
+        return p.at[2].set(cand[jnp.argmin(jax.vmap(rel_loss)(cand))])
 
     def newton(_, p):
         p = best_sigma(p)

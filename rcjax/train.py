@@ -67,9 +67,11 @@ def train(
     os.makedirs(run_dir, exist_ok=True)
     cfg = exp.train
     total_chunks = exp.total_steps // cfg.chunk_steps
-    for name, n in (("prefill", cfg.prefill_chunks), ("training", total_chunks - cfg.prefill_chunks)):
+    phases = (("prefill", cfg.prefill_chunks), ("training", total_chunks - cfg.prefill_chunks))
+    for name, n in phases:
         if n % chunks_per_call:
-            raise ConfigError(f"chunks_per_call={chunks_per_call} must divide the {n} {name} chunks")
+            raise ConfigError(
+                f"chunks_per_call={chunks_per_call} must divide the {n} {name} chunks")
     env = envs.make(exp.env_name, **exp.env_kwargs)
     runner = runner or Runner(cfg, env, chunks_per_call=chunks_per_call)
     hp = exp.hparams
@@ -144,7 +146,8 @@ def summary(exp: Experiment, history: dict, last_steps: int = 50_000) -> str:
     for i, run in enumerate(exp.runs):
         lines.append(
             f"{i:>4} {run['seed']:>4} {run['w_target']:>8.3f} "
-            f"{history['r_base'][-n:, i].mean():>8.4f} {history['r_w_target'][-n:, i].mean():>10.4f} "
+            f"{history['r_base'][-n:, i].mean():>8.4f} "
+            f"{history['r_w_target'][-n:, i].mean():>10.4f} "
             f"{int(history['phase'][-1, i]):>5} {int(history['t_switch'][-1, i]):>9}"
         )
     return "\n".join(lines)

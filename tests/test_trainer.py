@@ -13,8 +13,8 @@ import envs
 from rcjax import sac, td3
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
-from rcjax.train import train
 from rcjax.networks import TwinCritic
+from rcjax.train import train
 from rcjax.trainer import Runner
 
 ALGOS = {"sac": sac, "td3": td3}
@@ -54,7 +54,8 @@ def run(exp, chunks=None):
 def q_values(exp, ts, obs, action, run=0):
     """Both critics' Q at (obs, action) for run ``run``."""
     agent = jax.tree.map(lambda x: x[run], ts.agent)
-    return TwinCritic(exp.train.agent.hidden).apply(agent.critic_params, jnp.asarray(obs, jnp.float32),
+    return TwinCritic(exp.train.agent.hidden).apply(agent.critic_params,
+                                                    jnp.asarray(obs, jnp.float32),
                         jnp.asarray(action, jnp.float32))
 
 
