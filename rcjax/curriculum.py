@@ -68,7 +68,8 @@ class CurriculumConfig:
 
 @struct.dataclass
 class CurriculumParams:
-    """Per-run hyper-parameters (float32 scalars; vmap over them to sweep)."""
+    """Per-run hyper-parameters (float32 scalars). For several runs in one program, stack runs
+    leaf-wise, ``jax.tree.map(lambda *v: jnp.asarray(v, jnp.float32), *runs)``, and vmap."""
 
     w_target: float = 0.5
     anneal_steps: float = 200_000.0  # T_ann in env steps
@@ -81,6 +82,8 @@ class CurriculumParams:
 
 @struct.dataclass
 class CurriculumState:
+    """What the curriculum carries between chunks inside the jitted train state."""
+
     phase: jax.Array  # int32 scalar, 0 or 1
     t_switch: jax.Array  # int32 scalar, env step at which phase 1 began; -1 before
     w: jax.Array  # float32 scalar, current weight
@@ -110,7 +113,7 @@ def init(cfg: CurriculumConfig, params: CurriculumParams) -> CurriculumState:
 
 
 def set_baseline(state: CurriculumState, r_base_init) -> CurriculumState:
-    """Record the random-policy mean ``r_base`` (paper: first 10k steps) for the convergence guard."""
+    """Record the random-policy mean ``r_base`` (paper: first 10k steps), the convergence guard."""
     return state.replace(r_base_init=_f32(r_base_init))
 
 
@@ -176,6 +179,8 @@ def huber_slope(y: jax.Array, epsilon: float = 1.35, alpha: float = 1e-4) -> jax
     """
     y = _f32(y)
     n = y.shape[-1]
+    if y.ndim != 1 or n < 3:
+        raise ValueError(f"huber_slope needs one series of >= 3 points (vmap batches): {y.shape}")
     x = jnp.arange(n, dtype=jnp.float32)
     sx = float(np.std(np.arange(n)))
     xs = (x - (n - 1) / 2) / sx  # mean 0, std 1
@@ -195,17 +200,28 @@ def huber_slope(y: jax.Array, epsilon: float = 1.35, alpha: float = 1e-4) -> jax
     s = jnp.where(exact, 1.0, s)
     z = res / s
 
-    def loss(p):  # sklearn's objective in standardised units, divided by s, constant dropped
-        c, i, sigma = p[0], p[1], p[2]
-        r = z - c * xs - i
-        out = jnp.abs(r) > eps * sigma
-        squared = jnp.sum(jnp.where(out, 0.0, r * r)) / sigma
-        linear = jnp.sum(jnp.where(out, 2 * eps * jnp.abs(r) - sigma * eps**2, 0.0))
-        # alpha (b + s c / sx)^2 / s = const + 2 alpha b c / sx + alpha s c^2 / sx^2
-        penalty = 2 * alpha * b * c / sx + alpha * s * c * c / sx**2
-        return n * sigma + squared + linear + penalty
+    # Derivatives of sklearn's objective in standardised units (divided by s): per point
+    # sigma h(r / sigma) with h(u) = u^2 (inlier) or 2 eps |u| - eps^2, plus the penalty
+    # alpha (b + s c / sx)^2 / s = const + 2 alpha b c / sx + alpha s c^2 / sx^2.
+    def parts(p):
+        r = z - p[0] * xs - p[1]
+        u = r / p[2]
+        return u, jnp.abs(r) <= eps * p[2]
 
-    grad, hess = jax.grad(loss), jax.hessian(loss)
+    def grad(p):
+        u, inlier = parts(p)
+        dh = jnp.where(inlier, 2 * u, 2 * eps * jnp.sign(u))  # h'(u)
+        return jnp.stack([
+            -jnp.dot(dh, xs) + 2 * alpha * (b + s * p[0] / sx) / sx,
+            -jnp.sum(dh),
+            jnp.sum(jnp.where(inlier, 1 - u * u, 1 - eps**2)),  # d/dsigma: 1 + h(u) - u h'(u)
+        ])
+
+    def hess(p):  # outliers are linear in (c, i, sigma); each inlier adds 2/sigma w w^T
+        u, inlier = parts(p)
+        w = jnp.stack([xs, jnp.ones_like(xs), u], axis=1) * inlier[:, None]
+        return 2 / p[2] * (w.T @ w) + jnp.diag(jnp.array([2 * alpha * s / sx**2, 0.0, 0.0]))
+
     k = jnp.arange(1, n + 1)
     denom = n - (n - k) * eps**2
     fracs = 0.5 ** jnp.arange(19, -1, -1, dtype=jnp.float32)  # ascending, 2^-19 .. 1
@@ -255,7 +271,7 @@ def check_switch(cfg, params, state, *, step, r_base_mean, actor_fit_loss):
     returns ``(fires, new_streak)``; ``new_streak`` counts consecutive chunks, this one included,
     on which the criterion held (0 when it does not).
 
-    * fixed: ``step >= t_fixed``.
+    * fixed: ``step >= t_fixed`` (so at the first chunk end at or after ``t_fixed``).
     * actor_fit: ``actor_fit_loss < gamma_fit`` on ``m_fit`` consecutive chunks.
     * base_reward: this chunk's mean ``r_base >= gamma_rbase``.
     * convergence: slope of :func:`huber_slope` over the ``slope_window`` points of the
@@ -263,7 +279,8 @@ def check_switch(cfg, params, state, *, step, r_base_mean, actor_fit_loss):
       mean ``> baseline_factor * r_base_init``, on ``m_slope`` consecutive chunks. Chunks before
       the history is full (``count < smooth_window + slope_window - 1``, i.e. some rolling-mean
       point would average fewer than ``smooth_window`` chunks) count as "criterion false", so
-      the earliest firing is at chunk ``smooth_window + slope_window + m_slope - 2``.
+      it fires after ``smooth_window + slope_window + m_slope - 2`` chunks at the earliest
+      (103 by default). ``r_base_init`` is used as the paper states it, also when negative.
     """
     r = _f32(r_base_mean)
     if cfg.switch == "fixed":

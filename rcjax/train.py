@@ -6,6 +6,7 @@ boundaries: it logs, draws the progress bar and writes checkpoints there.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import signal
@@ -183,6 +184,8 @@ def _resume_settings(settings: dict, overridden: list[str]) -> dict:
 
 
 def _main(cfg) -> None:
+    # Hydra sets the root logger to INFO; orbax and absl are chatty there.
+    logging.getLogger().setLevel(logging.WARNING)
     settings, overridden = _settings_from_hydra(cfg)
     if settings.get("resume") is not None:
         settings = _resume_settings(settings, overridden)

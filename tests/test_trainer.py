@@ -68,14 +68,21 @@ PROBE_STEPS = dict(total_steps=3000, prefill_steps=200, curriculum="none")
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_probe_action_q_is_the_curriculum_reward(algo):
     # r_base = a, r_aux = -|a|, one-step terminal episodes, w = 0.25 throughout:
-    # Q(s, a) = 0.75 a - 0.25 |a| (no bootstrap, so SAC's entropy plays no part).
-    exp = tiny(algo=algo, w_target=0.25, **PROBE_STEPS)
+    # Q(s, a) = 0.75 a - 0.25 |a| (no bootstrap, so SAC's entropy plays no part
+    # in Q; a small temperature keeps it from pulling the actor to a = 0).
+    exp = tiny(algo=algo, w_target=0.25, alpha_init=1e-3, **PROBE_STEPS)
     ts, _ = run(exp)
     a = np.array([[-1.0], [-0.5], [0.0], [0.5], [1.0]])
     q = np.asarray(q_values(exp, ts, np.ones((5, 1)), a))
     expected = 0.75 * a[:, 0] - 0.25 * np.abs(a[:, 0])
     np.testing.assert_allclose(q[:, 0], expected, atol=0.1)
     np.testing.assert_allclose(q[:, 1], expected, atol=0.1)
+    # ... and the actor climbs it: the best action is a = 1.
+    agent = jax.tree.map(lambda x: x[0], ts.agent)
+    hp = jax.tree.map(lambda x: x[0], exp.hparams.agent)
+    a = ALGOS[algo].act(agent, jnp.ones((1,)), jax.random.PRNGKey(0), exp.train.agent, hp,
+                        step=0, deterministic=True)
+    assert float(a[0]) > 0.8
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])
