@@ -59,7 +59,7 @@ STATIC_KEYS = [
     "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity", "chunk_steps",
     "replay_ratio", "prefill_steps", "reset_pool", "reset_buffer", "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
-    "chunks_per_call", "tensorboard", "progress",
+    "chunks_per_call", "tensorboard", "progress", "devices",
 ]
 KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
 
@@ -223,3 +223,16 @@ def resolve(flat: dict) -> Experiment:
         env_name=env_name, env_kwargs={}, train=train, hparams=hparams, runs=tuple(runs),
         seeds=np.asarray(seeds), total_steps=total_steps, settings=s,
     )
+
+
+def local_devices(value) -> list:
+    """``devices=1 | N | all`` -> that many of this host's devices."""
+    available = jax.local_devices()
+    if value == "all":
+        return available
+    if isinstance(value, str) and value.isdigit():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= len(available):
+        raise ConfigError(f"devices={value!r} is not allowed; choose all or a number from 1 to "
+                          f"{len(available)} (this host's {available[0].platform} devices)")
+    return available[:value]

@@ -19,7 +19,7 @@ import yaml
 
 import envs
 from rcjax.checkpoint import Checkpointer
-from rcjax.config import ConfigError, Experiment, check_keys, resolve
+from rcjax.config import ConfigError, Experiment, check_keys, local_devices, resolve
 from rcjax.logger import MetricsLog
 from rcjax.trainer import Runner
 
@@ -58,6 +58,7 @@ def train(
     chunks_per_call: int = 1,
     stop_after_chunks: int | None = None,
     runner: Runner | None = None,
+    devices=None,
 ):
     """Trains every run of ``exp``; returns ``(train_state, metrics_history)``.
 
@@ -74,7 +75,7 @@ def train(
             raise ConfigError(
                 f"chunks_per_call={chunks_per_call} must divide the {n} {name} chunks")
     env = envs.make(exp.env_name, **exp.env_kwargs)
-    runner = runner or Runner(cfg, env, chunks_per_call=chunks_per_call)
+    runner = runner or Runner(cfg, env, chunks_per_call=chunks_per_call, devices=devices)
     hp = exp.hparams
     ts = runner.init(hp, exp.keys())
     ckpt = Checkpointer(run_dir)
@@ -190,15 +191,19 @@ def _main(cfg) -> None:
     if settings.get("resume") is not None:
         settings = _resume_settings(settings, overridden)
     exp = resolve(settings)
+    devices = local_devices(settings["devices"])
+    if exp.num_runs % len(devices):
+        raise ConfigError(f"devices={len(devices)} must divide the {exp.num_runs} runs")
     run_dir = exp.settings["run_dir"]
     print(f"rcjax: {exp.num_runs} run(s) of {exp.env_name} ({exp.train.algo}, "
-          f"curriculum={settings['curriculum']}) on {jax.devices()[0].platform}; "
+          f"curriculum={settings['curriculum']}) on {len(devices)} "
+          f"{devices[0].platform} device(s); "
           f"run_dir={run_dir}", file=sys.stderr)
     _, history = train(
         exp, run_dir, resume=settings.get("resume") is not None,
         progress=bool(settings["progress"]), tensorboard=bool(settings["tensorboard"]),
         checkpoint_every=int(settings["checkpoint_every"]),
-        chunks_per_call=int(settings["chunks_per_call"]),
+        chunks_per_call=int(settings["chunks_per_call"]), devices=devices,
     )
     if history:
         print(summary(exp, history))

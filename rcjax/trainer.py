@@ -14,13 +14,16 @@ mean ``r_base`` is the convergence switch's random-policy baseline.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from envs.core import Env, EnvState
 from rcjax import buffer as rb
@@ -277,6 +280,10 @@ class Runner:
     and return batched pytrees (leading axis = run) and are traced once.
     ``train`` runs ``chunks_per_call`` chunks in one ``lax.scan`` and returns
     their metrics stacked as ``[chunks_per_call, N]``.
+
+    With several ``devices`` the runs axis is sharded over a 1-D mesh
+    (``NamedSharding``): runs are independent, so each device computes its
+    share with no communication. ``N`` must be a multiple of the device count.
     """
 
     def __init__(
@@ -285,8 +292,10 @@ class Runner:
         env: Env,
         chunks_per_call: int = 1,
         wrap: Callable[[Callable], Callable] = lambda f: f,
+        devices: Sequence[jax.Device] | None = None,
     ):
         self.cfg, self.env, self.chunks_per_call = cfg, env, chunks_per_call
+        self.devices = list(devices) if devices else [jax.devices()[0]]
 
         def run_chunks(hp, ts, prefill):
             def body(ts, _):
@@ -294,9 +303,33 @@ class Runner:
 
             return jax.lax.scan(body, ts, None, length=chunks_per_call)
 
-        self.init = jax.jit(jax.vmap(wrap(lambda hp, key: init(cfg, env, hp, key))))
-        self.prefill = jax.jit(wrap(lambda hp, ts: run_chunks(hp, ts, True)), donate_argnums=1)
-        self.train = jax.jit(wrap(lambda hp, ts: run_chunks(hp, ts, False)), donate_argnums=1)
+        mesh = Mesh(np.asarray(self.devices), ("runs",))
+        self.sharding = NamedSharding(mesh, P("runs"))
+        runs, metrics = self.sharding, NamedSharding(mesh, P(None, "runs"))
+        self._init = jax.jit(jax.vmap(wrap(lambda hp, key: init(cfg, env, hp, key))),
+                             in_shardings=(runs, runs), out_shardings=runs)
+        def prefill(hp, ts):
+            return run_chunks(hp, ts, True)
+
+        def train(hp, ts):
+            return run_chunks(hp, ts, False)
+
+        self.prefill, self.train = (
+            jax.jit(wrap(f), donate_argnums=1, in_shardings=(runs, runs),
+                    out_shardings=(runs, metrics))
+            for f in (prefill, train)
+        )
+
+    def shard(self, tree):
+        """Places a runs-leading pytree on the mesh (a no-op layout on one device)."""
+        n = jax.tree.leaves(tree)[0].shape[0]
+        if n % len(self.devices):
+            raise ValueError(f"{n} runs cannot be split evenly over {len(self.devices)} "
+                             f"devices; use a multiple of {len(self.devices)} runs")
+        return jax.device_put(tree, self.sharding)
+
+    def init(self, hp, keys):
+        return self._init(self.shard(hp), self.shard(keys))
 
     def step(self, hp, ts, chunk_index: int):
         """Runs the next ``chunks_per_call`` chunks starting at ``chunk_index``."""

@@ -55,6 +55,7 @@ run_dir: runs/${env}/${now:%Y%m%d-%H%M%S}
 resume: null               # a run_dir to continue from its last checkpoint
 checkpoint_every: 50       # chunks; also written on Ctrl-C and at the end
 chunks_per_call: 1         # chunks per compiled call (host sees only their boundaries)
+devices: 1                 # 1, N or all: shard the runs over that many local devices
 tensorboard: true
 progress: true
 
