@@ -65,3 +65,41 @@ def test_bad_input_fails_at_once_with_one_line(tmp_path, args, message):
     lines = [line for line in out.stderr.splitlines() if line.strip()]
     assert lines == [lines[0]] and message in lines[0], out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_ctrl_c_checkpoints_the_last_chunk_and_resume_finishes(tmp_path):
+    import signal
+    import time
+
+    run_dir = tmp_path / "run"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rcjax.train", *TINY, "total_steps=1000000",
+         "checkpoint_every=100000", f"run_dir={run_dir}"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    metrics = run_dir / "metrics.csv"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (metrics.exists() and len(read_csv(metrics)) >= 4):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert f"resume={run_dir}" in err
+    chunks = len(read_csv(metrics))
+    assert sorted(int(p) for p in os.listdir(run_dir / "checkpoints")) == [chunks]
+    out = cli(f"resume={run_dir}", f"total_steps={(chunks + 2) * 100}")
+    assert out.returncode == 0, out.stderr
+    assert [int(r["chunk"]) for r in read_csv(metrics)] == list(range(1, chunks + 3))
+
+
+def test_hydra_multirun_runs_each_job_in_its_own_directory(tmp_path):
+    # Sweeps over static keys (env, algo) go through Hydra's launchers: one job
+    # per combination, each with its own run directory.
+    tiny = [a for a in TINY if not a.startswith("env=")]
+    out = cli("-m", *tiny, "total_steps=300", "env=probe-action,probe-two-step",
+              f"hydra.sweep.dir={tmp_path}/sweep", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    for job, env_name in (("0", "probe-action"), ("1", "probe-two-step")):
+        job_dir = tmp_path / "sweep" / job
+        assert yaml.safe_load((job_dir / "config.yaml").read_text())["env"] == env_name
+        assert len(read_csv(job_dir / "metrics.csv")) == 3
