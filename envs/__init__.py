@@ -27,6 +27,7 @@ _REGISTRY: dict[str, tuple[str, str]] = {
     "ball_in_cup-catch": ("envs.dmc.ball_in_cup", "Catch"),
     "fish-upright": ("envs.dmc.fish", "Upright"),
     "fish-swim": ("envs.dmc.fish", "Swim"),
+    "mobile-robot": ("envs.mobile_robot.env", "MobileRobot"),
     # Probe environments with known values (tests and debugging).
     "probe-constant": ("envs.probes", "ConstantReward"),
     "probe-action": ("envs.probes", "ActionReward"),

@@ -32,7 +32,10 @@ FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
                 w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0),
     "mobile_robot": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=1_000_000,
                          w_target=0.5, expl_noise_start=0.9, expl_noise_end=0.1,
-                         expl_noise_steps=250_000),
+                         expl_noise_steps=250_000,
+                         # Early episodes end in collisions every few dozen steps;
+                         # a reset (map + planner) costs ~70 steps, so 16 per chunk.
+                         reset_pool=16),
     "maniskill": dict(batch_size=1024, tau=0.99, replay_ratio=0.5, total_steps=2_000_000,
                       w_target=0.25, expl_noise_start=0.1, expl_noise_end=0.1,
                       expl_noise_steps=0),
