@@ -1,16 +1,26 @@
 """MJX ports of dm_control tasks (envs/dmc) against dm_control itself (CPU).
 
-One test per task (``test_port[<name>]``) runs every per-task check as a
-subtest. A task's checks share one ``Kit``: three compiled functions (the
-vmapped reset, a vmapped ``T``-step rollout, and ``state_from_physics``)
-plus two cheap ones (vmapped ``observe``/``rewards``). Keeping the checks in
-one test keeps each task's compilations on one ``pytest -n`` worker (with
-separate tests, xdist spreads a task's tests over both workers and each of
-them compiles everything again), which is what keeps this file within its
-CI budget. Adding a ported task is one entry in ``TASKS``.
+One test per task family (``test_port[<names>]``) runs every per-task check
+as a subtest (``<name>: <check>``). Compilation dominates the cost of this
+file, so it is kept to a minimum:
+
+* each task compiles its vmapped reset and vmapped step once and reuses them
+  for every check (plus ``state_from_physics`` and the cheap vmapped
+  ``observe``/``rewards``);
+* variants of one task (walker run/walk, reacher easy/hard, finger turn
+  easy/hard: the same code, differing only in ``env.variant_params()``, i.e.
+  model arrays and ``DMCEnv.variant_attrs``) share that reset and step, which
+  take the parameters as an argument and are called with each variant's own;
+  every check still runs per variant against that variant in dm_control;
+* keeping a family's checks in one test keeps its compilations on one
+  ``pytest -n`` worker (with separate tests, xdist spreads them over both
+  workers and each compiles everything again);
+* resets are compiled at XLA backend optimisation level 0 (``FAST_COMPILE``,
+  half the compile time; not cheetah's, which runs 200 physics steps).
 
 The compiled functions are AOT executables (``lower().compile()``): a call
 with other shapes or dtypes fails instead of silently compiling again.
+Adding a ported task is one entry in ``TASKS`` and one in ``FAMILIES``.
 
 Checks (per task):
 
@@ -21,7 +31,7 @@ Checks (per task):
   sparse reward's boundary (``_probe_*``);
 * dynamics: from dm_control's reset states under the same actions, the MJX
   rollout's qpos stays within ``Task.qpos`` of dm_control's over ``T`` steps;
-* resets: statistics of ``N_RESETS`` vmapped resets (qpos, qvel, task
+* resets: statistics of ``Task.n_resets`` vmapped resets (qpos, qvel, task
   parameters) against ``N_RESETS_DM`` dm_control resets (KS, mean, std,
   support), our first observation equals dm_control's on the same state,
   task-specific checks (contact-free resets in MuJoCo C where dm_control
@@ -33,7 +43,7 @@ Checks (per task):
 from __future__ import annotations
 
 import dataclasses
-import math
+import functools
 import types
 from collections.abc import Callable
 
@@ -63,17 +73,23 @@ class Task:
     # uniform random actions (MJX float32, MuJoCo C float64). Measured values
     # are in docs/dmc.md; bounds are ~10x the measurement.
     qpos: float
-    steps: int = 40  # T: the rollout length of one compiled call
+    steps: int = 40  # T: the horizon of the dynamics check
     n_resets: int = 256  # vmapped MJX resets for the distribution checks
     contact_free_resets: bool = False  # dm_control rejects penetrating states
     min_reward_spread: float = 0.05  # dense rewards: ptp over the parity states
+    bounded_resets: bool = True  # dm_control's initial states are bounded draws (not cheetah's)
+    # XLA backend optimisation level 0 for the reset (halves its compile time;
+    # not for cheetah, whose reset runs 200 physics steps).
+    fast_reset_compile: bool = True
 
 
 TASKS = {
     "pendulum-swingup": Task("pendulum", "swingup", qpos=1e-5),
     "walker-run": Task("walker", "run", qpos=1e-2),
     "walker-walk": Task("walker", "walk", qpos=1e-2),
-    "cheetah-run": Task("cheetah", "run", qpos=1e-2),
+    "cheetah-run": Task(
+        "cheetah", "run", qpos=1e-2, n_resets=64, bounded_resets=False, fast_reset_compile=False
+    ),
     "reacher-easy": Task("reacher", "easy", qpos=1e-5),
     "reacher-hard": Task("reacher", "hard", qpos=1e-5),
     "finger-spin": Task("finger", "spin", qpos=1e-3, contact_free_resets=True),
@@ -84,10 +100,26 @@ TASKS = {
     "fish-swim": Task("fish", "swim", qpos=1e-3),
 }
 
+# Variants of one task (the same code on other variant_params(): model arrays
+# and DMCEnv.variant_attrs) share one test and one compiled reset and step,
+# called with each variant's own parameters; heaviest first (xdist balance).
+FAMILIES = [
+    ("finger-turn-easy", "finger-turn-hard"),
+    ("finger-spin",),
+    ("walker-run", "walker-walk"),
+    ("cheetah-run",),
+    ("fish-swim",),
+    ("fish-upright",),
+    ("reacher-easy", "reacher-hard"),
+    ("ball_in_cup-catch",),
+    ("pendulum-swingup",),
+]
+
 B = 4  # dm_control episodes (seeds 0..B-1); the rollout batch is 2B (plus B fresh resets)
 PARITY_ATOL = 1e-4
 N_RESETS_DM = 400
-LONG = 400  # steps of the long random rollout (rounded up to a multiple of T)
+LONG = 300  # steps of the long random rollout
+FAST_COMPILE = {"xla_backend_optimization_level": 0}
 
 
 def _flat(obs) -> np.ndarray:
@@ -114,34 +146,50 @@ def _disable_actuation_forward(physics):
 # --------------------------------------------------------------------- the kit
 
 
-def _rollout_fn(env):
-    def rollout(state, actions):
-        def body(s, a):
-            s = jax.vmap(env.step)(s, a)
-            trace = dict(
-                qpos=s.data.physics.qpos,
-                obs=s.obs,
-                r_base=s.r_base,
-                r_aux=s.r_aux,
-                truncated=s.truncated,
-                terminated=s.terminated,
-                t=s.t,
-            )
-            return s, trace
-
-        return jax.lax.scan(body, state, actions)
-
-    return rollout
+_TRACE = ("qpos", "obs", "r_base", "r_aux", "truncated", "terminated", "t")
 
 
-def build_kit(name: str) -> types.SimpleNamespace:
-    """The env, its compiled functions and the dm_control rollouts to compare with."""
+def _trace(state) -> dict:
+    out = {f: getattr(state, f) for f in _TRACE if f != "qpos"}
+    out["qpos"] = state.data.physics.qpos
+    return out
+
+
+def _code_class(cls):
+    """The class that holds a task's code (variant subclasses only set data)."""
+    for c in cls.__mro__:
+        own = [v for n, v in vars(c).items() if not n.startswith("__")]
+        if any(callable(v) or isinstance(v, (property, functools.cached_property)) for v in own):
+            return c
+    raise AssertionError(cls)
+
+
+def build_kit(name: str, shared: dict) -> types.SimpleNamespace:
+    """The env, its compiled functions and the dm_control rollouts to compare with.
+
+    ``shared`` holds the compiled reset and step of the task's family: both take
+    ``env.variant_params()`` as their first argument.
+    """
     spec = TASKS[name]
     env = envs.make(name)
     k = types.SimpleNamespace(name=name, spec=spec, env=env, T=spec.steps)
     k.load = lambda seed: suite.load(spec.domain, spec.task, task_kwargs={"random": seed})
+    code = shared.setdefault("code", _code_class(type(env)))
+    assert _code_class(type(env)) is code, (name, code)
+    # The compiled functions take the parameters as flat leaves: flattening an
+    # mjx.Model on every call costs tens of milliseconds.
+    params, p_def = jax.tree.flatten(env.variant_params())
+    assert p_def == shared.setdefault("p_def", p_def), name
     keys = jax.random.split(jax.random.PRNGKey(0), spec.n_resets)
-    k.resets = jax.jit(jax.vmap(env.reset)).lower(keys).compile()(keys)
+    if "reset" not in shared:
+
+        def reset(p, keys):
+            env_p = env.with_variant_params(jax.tree.unflatten(p_def, p))
+            return jax.vmap(env_p.reset)(keys)
+
+        opts = FAST_COMPILE if spec.fast_reset_compile else None
+        shared["reset"] = jax.jit(reset).lower(params, keys).compile(opts)
+    k.resets = shared["reset"](params, keys)
     k.observe = jax.jit(jax.vmap(env.observe))
     k.rewards = jax.jit(jax.vmap(env.rewards))
 
@@ -172,20 +220,27 @@ def build_kit(name: str) -> types.SimpleNamespace:
     # latter starting late in their episode so that the long rollout crosses
     # the time limit. The first T steps of the dm_control half use its actions.
     start = _concat(_stack([s[0] for s in k.dm_states]), _take(k.resets, slice(0, B)))
-    k.chunks = math.ceil(LONG / k.T)
-    k.t0 = np.concatenate([np.zeros(B), env.episode_length - k.T * k.chunks + np.arange(B)])
+    k.t0 = np.concatenate([np.zeros(B), env.episode_length - LONG + np.arange(B)])
     start = start.replace(t=jnp.asarray(k.t0, jnp.int32))
-    act0 = jnp.asarray(
-        np.concatenate([k.actions, rng.uniform(-1, 1, (k.T, B, env.action_size))], 1), jnp.float32
-    )
-    rollout = jax.jit(_rollout_fn(env)).lower(start, act0).compile()
-    state, first = rollout(start, act0)
-    traces = [first]
-    for _ in range(k.chunks - 1):
-        a = jnp.asarray(rng.uniform(-1, 1, act0.shape), jnp.float32)
-        state, trace = rollout(state, a)
+    s_leaves, s_def = jax.tree.flatten(start)
+    assert s_def == shared.setdefault("s_def", s_def), name
+    if "step" not in shared:
+
+        def step(p, s, a):
+            env_p = env.with_variant_params(jax.tree.unflatten(p_def, p))
+            s = jax.vmap(env_p.step)(jax.tree.unflatten(s_def, s), a)
+            return jax.tree.leaves(s), _trace(s)
+
+        a0 = jnp.zeros((2 * B, env.action_size))
+        shared["step"] = jax.jit(step).lower(params, s_leaves, a0).compile()
+    actions = rng.uniform(-1, 1, (LONG, 2 * B, env.action_size)).astype(np.float32)
+    actions[: k.T, :B] = k.actions
+    traces = []
+    for a in actions:
+        s_leaves, trace = shared["step"](params, s_leaves, jnp.asarray(a))
         traces.append(trace)
-    k.trace = jax.tree.map(lambda *x: np.concatenate(x), *traces)  # (LONG, 2B, ...)
+    k.trace = {f: np.stack([np.asarray(t[f]) for t in traces]) for f in _TRACE}  # (LONG, 2B, ...)
+    state = jax.tree.unflatten(s_def, s_leaves)
     k.final = state
     return k
 
@@ -253,7 +308,8 @@ def _probe_reacher(physics):
     for f in (0.0, 0.5, 0.98, 1.02, 2.0, 5.0):
         _disable_actuation_forward(physics)
         finger = physics.named.data.geom_xpos["finger", :2].copy()
-        physics.named.model.geom_pos["target", ["x", "y"]] = finger + f * radii * np.array([0.6, 0.8])
+        offset = f * radii * np.array([0.6, 0.8])
+        physics.named.model.geom_pos["target", ["x", "y"]] = finger + offset
         yield
 
 
@@ -334,11 +390,12 @@ def _dm_resets(k):
         dm.reset()
         qpos.append(dm.physics.data.qpos.copy())
         qvel.append(dm.physics.data.qvel.copy())
-        task.append({n: np.asarray(v) for n, v in k.env.task_params_from_physics(dm.physics).items()})
+        params = k.env.task_params_from_physics(dm.physics)
+        task.append({n: np.asarray(v) for n, v in params.items()})
     return np.asarray(qpos), np.asarray(qvel), jax.tree.map(lambda *x: np.stack(x), *task)
 
 
-def _compare_samples(ours, theirs, what):
+def _compare_samples(ours, theirs, what, bounded=True):
     ours = np.asarray(ours, np.float64).reshape(ours.shape[0], -1)
     theirs = np.asarray(theirs, np.float64).reshape(theirs.shape[0], -1)
     for j in range(theirs.shape[1]):
@@ -346,9 +403,10 @@ def _compare_samples(ours, theirs, what):
         if np.ptp(t) == 0:  # not randomised by dm_control
             np.testing.assert_allclose(o, t[0], atol=1e-6, err_msg=f"{what}[{j}]")
             continue
-        lo, hi = t.min(), t.max()
-        width = hi - lo
-        assert o.min() >= lo - 0.05 * width and o.max() <= hi + 0.05 * width, f"{what}[{j}] range"
+        if bounded:  # uniform draws: dm_control's samples nearly span the support
+            lo, hi = t.min(), t.max()
+            width = hi - lo
+            assert o.min() >= lo - 0.05 * width and o.max() <= hi + 0.05 * width, f"{what}[{j}]"
         p = stats.ks_2samp(o, t).pvalue
         assert p > 1e-4, f"{what}[{j}]: KS p={p:.2g}"
         se = np.hypot(t.std() / np.sqrt(t.size), o.std() / np.sqrt(o.size))
@@ -362,8 +420,8 @@ def check_reset_distribution(k):
     dm_qpos, dm_qvel, dm_task = _dm_resets(k)
     res = k.resets.data
     chex.assert_shape(res.physics.qpos, (k.spec.n_resets, env.mj_model.nq))
-    _compare_samples(res.physics.qpos, dm_qpos, "qpos")
-    _compare_samples(res.physics.qvel, dm_qvel, "qvel")
+    _compare_samples(res.physics.qpos, dm_qpos, "qpos", k.spec.bounded_resets)
+    _compare_samples(res.physics.qvel, dm_qvel, "qvel", k.spec.bounded_resets)
     assert set(res.task) == set(dm_task)
     for n in dm_task:
         _compare_samples(res.task[n], dm_task[n], f"task[{n!r}]")
@@ -474,7 +532,7 @@ def check_cheetah_settling(k):
 def check_long_rollout(k):
     """jit + vmap over LONG random steps: finite, rewards in range, truncation at 1000."""
     env, tr = k.env, k.trace
-    n = k.T * k.chunks
+    n = LONG
     for f in ("qpos", "obs", "r_base", "r_aux"):
         assert np.all(np.isfinite(tr[f])), f
     chex.assert_tree_all_finite((k.final.data.physics.qpos, k.final.data.physics.qvel))
@@ -501,17 +559,23 @@ CHECKS = [
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(TASKS))
-def test_port(name, subtests):
-    k = build_kit(name)
-    checks = list(CHECKS)
-    if k.spec.contact_free_resets:
-        checks.append(check_contact_free_resets)
-    if name == "cheetah-run":
-        checks.append(check_cheetah_settling)
-    for check in checks:
-        with subtests.test(msg=check.__name__):
-            check(k)
+@pytest.mark.parametrize("family", FAMILIES, ids=",".join)
+def test_port(family, subtests):
+    shared = {}
+    for name in family:
+        k = build_kit(name, shared)
+        checks = list(CHECKS)
+        if k.spec.contact_free_resets:
+            checks.append(check_contact_free_resets)
+        if name == "cheetah-run":
+            checks.append(check_cheetah_settling)
+        for check in checks:
+            with subtests.test(msg=f"{name}: {check.__name__}"):
+                check(k)
+
+
+def test_families_cover_the_tasks():
+    assert sorted(n for f in FAMILIES for n in f) == sorted(TASKS)
 
 
 # ------------------------------------------------------------ cheap checks

@@ -8,12 +8,18 @@ A task is a small subclass of :class:`DMCEnv` that names its dm_control
   randomness on an ``mjx.Data`` that has just been reset to ``qpos0``
   (``mj_resetData``). Helpers: :meth:`DMCEnv.randomize_limited_and_rotational_joints`
   (``dm_control.suite.utils.randomizers``) and :meth:`DMCEnv.sample_until_no_contact`
-  (the ``while penetrating:`` loops of finger and ball_in_cup).
+  (the ``while penetrating:`` loops of finger and ball_in_cup). dm_control's
+  ``Physics.reset()`` also runs ``mj_forward`` at ``qpos0`` before
+  ``initialize_episode``; a task whose initialisation reads derived
+  quantities (cheetah's settling) does that itself.
 * ``get_observation(data) -> dict``: the observation ``OrderedDict`` of
   dm_control, entry by entry in the same key order; :meth:`DMCEnv.observe`
   flattens and concatenates it (float32).
 * ``get_reward(data) -> scalar``: the dm_control task reward ``r_base``, built
   from :func:`tolerance`.
+* Optionally ``edit_model`` (see below) and, for tasks with per-episode
+  parameters, ``task_params_from_physics``/``task_params_to_physics`` (read
+  and write them where dm_control keeps them, for comparisons).
 
 What the base class does, as ``dm_control.rl.control.Environment`` does:
 
@@ -26,15 +32,17 @@ What the base class does, as ``dm_control.rl.control.Environment`` does:
   ``n_sub_steps``; ``time_limit`` gives ``episode_length`` (1000 for every
   suite task), after which the episode is truncated (never terminated).
 * Reset: ``mj_resetData`` (``mjx.make_data``), ``initialize_episode``, then
-  ``physics.after_reset()`` = ``mj_forward`` with actuation disabled; the
-  first observation is computed on that state.
+  ``physics.after_reset()`` = ``mj_forward`` with actuation disabled (as far
+  as anything reads it: :meth:`DMCEnv.after_reset`); the first observation
+  is computed on that state.
 * Step: the action is clipped to ``actuator_ctrlrange`` (what MuJoCo applies
   for ``ctrllimited`` actuators), written to ``ctrl``, and ``n_sub_steps``
   ``mjx.step`` run under ``lax.scan``. dm_control's default "legacy step"
   ends with ``mj_step1``, so position- and velocity-dependent quantities
   (``xpos``, ``xmat``, velocity sensors, ...) describe the *new* ``qpos``/
-  ``qvel``; :func:`step1` does the same (``mjx.step`` alone leaves them one
-  substep behind). ``r_base`` and the observation are read on that state;
+  ``qvel``; :func:`step1` does the same for everything the observation and
+  reward read (``mjx.step`` alone leaves them one substep behind).
+  ``r_base`` and the observation are read on that state;
   ``r_aux = -sum_i |a_i|`` (``envs.core.action_effort``) on the applied,
   clipped action.
 
@@ -45,6 +53,7 @@ none, e.g. a target position that dm_control writes into the model).
 
 from __future__ import annotations
 
+import copy
 import importlib
 from collections import OrderedDict
 from collections.abc import Callable
@@ -117,16 +126,21 @@ def tolerance(
     """``dm_control.utils.rewards.tolerance`` in jnp (all of its sigmoids).
 
     1 inside ``bounds``; outside, ``sigmoid`` of the distance to the nearest
-    bound in units of ``margin`` (0 when ``margin == 0``).
+    bound in units of ``margin`` (0 when ``margin == 0``). ``bounds`` and
+    ``margin`` may be traced (a task constant passed as data, see
+    :meth:`DMCEnv.with_variant_params`): they are validated only when
+    concrete, and a traced ``margin`` must be positive.
     """
     lower, upper = bounds
-    if lower > upper:
+    concrete = all(isinstance(v, (int, float, np.number)) for v in (lower, upper))
+    if concrete and lower > upper:
         raise ValueError("Lower bound must be <= upper bound.")
-    if margin < 0:
+    margin_concrete = isinstance(margin, (int, float, np.number))
+    if margin_concrete and margin < 0:
         raise ValueError("`margin` must be non-negative.")
     x = jnp.asarray(x)
     in_bounds = jnp.logical_and(lower <= x, x <= upper)
-    if margin == 0:
+    if margin_concrete and margin == 0:
         return jnp.where(in_bounds, 1.0, 0.0)
     # The branch not taken can be inf (an infinite bound); it is masked out.
     d = jnp.where(x < lower, lower - x, x - upper) / margin
@@ -140,10 +154,30 @@ def tolerance(
 
 
 def step1(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """``mj_step1``: position- and velocity-dependent computations and sensors."""
-    d = mjx.fwd_position(m, d)
+    """What ``mj_step1`` gives the observation: position- and velocity-dependent
+    kinematics and the position/velocity sensors of the current ``qpos``/``qvel``.
+
+    Kinematics, centres of mass, tendons, transmissions, ``sensor_pos``, body
+    velocities (``com_vel``, tendon and actuator velocities) and
+    ``sensor_vel``: everything observations and rewards read. It leaves out
+    what only the next step's dynamics use (inertia and its factorisation,
+    collisions, constraints, passive and bias forces), since ``mjx.step``
+    recomputes all of it from ``qpos``/``qvel`` anyway: those fields keep the
+    values of the last substep's forward pass. (Skipping them halves the XLA
+    compile time of a contact-rich step.)
+    """
+    d = mjx.kinematics(m, d)
+    d = mjx.com_pos(m, d)
+    d = mjx.tendon(m, d)
+    d = mjx.transmission(m, d)
     d = mjx.sensor_pos(m, d)
-    d = mjx.fwd_velocity(m, d)
+    d = d.tree_replace(
+        {
+            "_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel,
+            "_impl.ten_velocity": d._impl.ten_J @ d.qvel,
+        }
+    )
+    d = mjx.com_vel(m, d)
     d = mjx.sensor_vel(m, d)
     return d
 
@@ -178,6 +212,9 @@ class DMCEnv:
     task: ClassVar[str]  # suite.load(domain, task); the name is domain-task, "_" -> "-" in task
     time_limit: ClassVar[float]  # seconds (dm_control's _DEFAULT_TIME_LIMIT)
     control_timestep: ClassVar[float | None] = None  # None: n_sub_steps = 1
+    # Per-episode task parameters (DMCData.task): name -> shape, as
+    # initialize_episode returns them (float32).
+    task_param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
 
     def __init__(self) -> None:
         self.name = f"{self.domain}-{self.task.replace('_', '-')}"  # turn_easy: turn-easy
@@ -212,8 +249,40 @@ class DMCEnv:
         lo, hi = mj_model.actuator_ctrlrange.T
         self._ctrl_lo = np.where(limited, lo, -np.inf).astype(np.float32)
         self._ctrl_hi = np.where(limited, hi, np.inf).astype(np.float32)
-        obs = jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs
+        # From the observation of a blank state (tracing the whole reset, with
+        # its physics, would cost seconds per env).
+        blank = {k: jnp.zeros(shape, jnp.float32) for k, shape in self.task_param_shapes.items()}
+        obs = jax.eval_shape(lambda: self._observe(DMCData(mjx.make_data(self.model), blank)))
         self.observation_size = int(obs.shape[-1])
+
+    # ------------------------------------------------------------ variants
+
+    # Task constants (class attributes) that the observation and reward read
+    # and in which variants of one task differ (walker's move_speed); the
+    # other differences between variants live in the model (reacher's target
+    # size, finger's target radius: dm_control writes them into the model).
+    variant_attrs: ClassVar[tuple[str, ...]] = ()
+
+    def variant_params(self) -> dict:
+        """What variants of this task differ in: the MJX model and ``variant_attrs``."""
+        params = {"model": self.model}
+        for a in self.variant_attrs:
+            params[a] = jnp.asarray(getattr(self, a), jnp.float32)
+        return params
+
+    def with_variant_params(self, params: dict) -> DMCEnv:
+        """A shallow copy on other :meth:`variant_params` (e.g. traced ones).
+
+        ``jax.jit(lambda p, k: env.with_variant_params(p).reset(k))`` compiles
+        one function that serves every variant of the task (pass each one's
+        ``variant_params()``), or a domain-randomised model.
+        """
+        env = copy.copy(self)
+        env.model = params["model"]
+        env._model_no_actuation = _without_actuation(env.model)
+        for a in self.variant_attrs:
+            setattr(env, a, params[a])
+        return env
 
     # ---------------------------------------------------------------- hooks
 
@@ -250,6 +319,10 @@ class DMCEnv:
     def reset(self, key: jax.Array) -> core.EnvState:
         physics = mjx.make_data(self.model)  # mj_resetData: qpos0, zero velocity and controls
         physics, task = self.initialize_episode(key, physics)
+        shapes = {k: tuple(jnp.shape(v)) for k, v in task.items()}
+        if shapes != dict(self.task_param_shapes):
+            raise ValueError(f"{self.name}: task parameters {shapes} != {self.task_param_shapes}")
+        task = {k: jnp.asarray(v, jnp.float32) for k, v in task.items()}
         physics = self.after_reset(physics)
         data = DMCData(physics=physics, task=task)
         return core.initial_state(data, self._observe(data))
@@ -289,12 +362,13 @@ class DMCEnv:
         """An ``EnvState`` on the state of a dm_control ``Physics``.
 
         Copies qpos, qvel, act, ctrl, the solver's warm start and time, then
-        runs ``mj_forward`` in MJX (the derived quantities are MJX's own),
-        except for acceleration-stage sensors (``touch``, ...), which are copied
-        too: after dm_control's step they describe the last substep's state
+        runs :func:`step1` in MJX (the derived quantities that observation and
+        reward read are MJX's own; the step recomputes the rest), except for
+        acceleration-stage sensors (``touch``, ...), which are copied too:
+        after dm_control's step they describe the last substep's state
         *before* integration (``mj_step2``; ``mj_step1`` does not recompute
-        them), which ``mj_forward`` on the new state cannot reproduce (MJX's
-        own step leaves them the same way). The task's per-episode parameters
+        them), which no forward pass on the new state reproduces (MJX's own
+        step leaves them the same way). The task's per-episode parameters
         come from :meth:`task_params_from_physics`. ``t`` is the step count
         implied by ``physics.data.time``.
         """
@@ -313,12 +387,10 @@ class DMCEnv:
         arrays = dict(arrays)
         sensordata = arrays.pop("sensordata")
         physics = mjx.make_data(self.model).replace(**arrays)
-        physics = mjx.forward(self.model, physics)
+        physics = step1(self.model, physics)
         acc = np.flatnonzero(self._acc_sensor_mask)
         if acc.size:
-            physics = physics.replace(
-                sensordata=physics.sensordata.at[acc].set(sensordata[acc])
-            )
+            physics = physics.replace(sensordata=physics.sensordata.at[acc].set(sensordata[acc]))
         data = DMCData(physics=physics, task=task)
         return core.initial_state(data, self._observe(data))
 
@@ -335,15 +407,37 @@ class DMCEnv:
         return jnp.clip(jnp.asarray(action, jnp.float32), self._ctrl_lo, self._ctrl_hi)
 
     def after_reset(self, physics: mjx.Data) -> mjx.Data:
-        """``Physics.after_reset``: ``mj_forward`` with actuation disabled."""
+        """``Physics.after_reset`` (``mj_forward`` with actuation disabled), as far
+        as anything reads it.
+
+        Of that forward pass the first observation reads the position- and
+        velocity-dependent quantities (:func:`step1`) and the
+        acceleration-stage sensors; the next step recomputes everything else
+        (dm_control's first ``mj_step2`` uses the very same quantities, which
+        ``mjx.step`` recomputes from the same ``qpos``/``qvel``), and
+        ``qacc_warmstart`` is untouched by ``mj_forward``. So the full forward
+        pass runs only where the model has acceleration-stage sensors
+        (:meth:`full_after_reset`); otherwise :func:`step1` gives the same
+        observation and the same trajectory at a fraction of the compile time.
+        """
+        if self._acc_sensor_mask.any():
+            return self.full_after_reset(physics)
+        return step1(self.model, physics)
+
+    def full_after_reset(self, physics: mjx.Data) -> mjx.Data:
+        """``mj_forward`` with actuation disabled."""
         return mjx.forward(self._model_no_actuation, physics)
 
     def penetrating(self, physics: mjx.Data) -> jax.Array:
-        """``physics.data.ncon > 0`` (a contact within its margin) after a forward pass."""
+        """``physics.data.ncon > 0`` (a contact within its margin) after a collision pass."""
         c = _contact(physics)
         if c.dist.shape[0] == 0:
             return jnp.zeros((), bool)
         return jnp.any(c.dist < c.includemargin)
+
+    def collide(self, physics: mjx.Data) -> mjx.Data:
+        """Kinematics and collision detection: what ``ncon`` needs."""
+        return mjx.collision(self.model, mjx.kinematics(self.model, physics))
 
     def sample_until_no_contact(
         self,
@@ -356,11 +450,11 @@ class DMCEnv:
 
         ``sample(key, physics)`` sets a candidate qpos; it is redrawn (at most
         ``max_tries`` times, where the last draw is kept) until the state has
-        no contact. Returns the accepted ``physics`` after a forward pass.
+        no contact. Each draw runs only kinematics and collision detection
+        (:meth:`collide`; the contacts are those of ``after_reset``'s forward
+        pass), not a full forward pass: :meth:`reset` runs that once on the
+        accepted state. Returns the accepted ``physics``.
         """
-
-        def draw(key, d):
-            return self.after_reset(sample(key, d))
 
         def cond(carry):
             i, _, _, pen = carry
@@ -369,12 +463,11 @@ class DMCEnv:
         def body(carry):
             i, key, d, _ = carry
             key, sub = jax.random.split(key)
-            d = draw(sub, d)
+            d = self.collide(sample(sub, d))
             return i + 1, key, d, self.penetrating(d)
 
-        key, sub = jax.random.split(key)
-        d = draw(sub, physics)
-        carry = (jnp.ones((), jnp.int32), key, d, self.penetrating(d))
+        # The first draw happens in the loop too: one copy of the collision code.
+        carry = (jnp.zeros((), jnp.int32), key, physics, jnp.ones((), bool))
         return jax.lax.while_loop(cond, body, carry)[2]
 
     def randomize_limited_and_rotational_joints(self, key: jax.Array, qpos: jax.Array) -> jax.Array:

@@ -10,9 +10,11 @@ Model: ``cheetah.xml`` from the installed dm_control, unchanged.
   ``mj_forward`` at ``qpos0`` *before* ``initialize_episode`` writes the random
   joint angles, and the legacy ``Physics.step`` starts with ``mj_step2``, so
   the first of the 200 steps integrates the new ``qpos`` with the
-  accelerations computed at ``qpos0`` (``mjx.euler`` on that stale forward
-  pass); the other 199 are plain ``mj_step``, followed by ``mj_step1``. The
-  settled state has nonzero velocities.
+  accelerations computed at ``qpos0`` (a constant velocity update, computed
+  once in MuJoCo C); the other 199 are plain ``mj_step``, followed by
+  ``mj_step1``. (Starting from a fresh forward pass at the random angles
+  instead moves the settled qpos by 1e-2..4e-2.) The settled state has
+  nonzero velocities.
 * Observation: ``position`` = ``qpos[1:]`` (all but ``rootx``), ``velocity``
   = ``qvel``: 17 numbers.
 * Reward: ``tolerance(speed, bounds=(10, inf), margin=10, value_at_margin=0,
@@ -22,10 +24,12 @@ Model: ``cheetah.xml`` from the installed dm_control, unchanged.
 
 from __future__ import annotations
 
+import functools
 from collections import OrderedDict
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from dm_control.suite import cheetah as dm_cheetah
 from mujoco import mjx
@@ -51,13 +55,43 @@ class Run(DMCEnv):
         draw = jax.random.uniform(key, (limited.size,), minval=lo, maxval=hi)
         return qpos.at[m.jnt_qposadr[limited]].set(draw)
 
+    @functools.cached_property
+    def _first_settling_step(self) -> tuple[np.ndarray, np.ndarray]:
+        """``qvel`` and ``qacc_warmstart`` after the first of the 200 steps.
+
+        That step is ``mj_step2`` on the forward pass that ``Physics.reset()``
+        ran at ``qpos0`` (zero velocity, zero control), so its velocity update
+        does not depend on the random angles: it is computed once, in MuJoCo C.
+        """
+        m = self.mj_model
+        d = mujoco.MjData(m)
+        off = int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+        m.opt.disableflags |= off
+        mujoco.mj_forward(m, d)
+        m.opt.disableflags &= ~off
+        mujoco.mj_step2(m, d)
+        return d.qvel.astype(np.float32), d.qacc_warmstart.astype(np.float32)
+
     def settle(self, physics: mjx.Data, qpos: jax.Array) -> mjx.Data:
         """dm_control's ``qpos = ...; physics.step(nstep=200); time = 0``.
 
-        ``physics`` is the state after ``Physics.reset()`` (a forward pass at
-        ``qpos0``); ``qpos`` the randomised joint angles.
+        ``physics`` is freshly reset (``qpos0``, zero velocity), ``qpos`` the
+        randomised joint angles. The first step (``mj_step2`` on the stale
+        ``qpos0`` forward pass) integrates ``qpos`` with a fixed velocity
+        (:attr:`_first_settling_step`; every joint is a hinge or a slide, so
+        ``mj_integratePos`` is ``qpos + dt * qvel``); then 199 ``mjx.step`` and
+        ``mj_step1``.
         """
-        physics = mjx.euler(self.model, physics.replace(qpos=qpos))  # mj_step2, stale forward
+        m = self.mj_model
+        assert np.isin(m.jnt_type, [mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE]).all()
+        dt = float(m.opt.timestep)
+        qvel, warmstart = (jnp.asarray(x) for x in self._first_settling_step)
+        physics = physics.replace(
+            qpos=qpos + dt * qvel,
+            qvel=qvel,
+            qacc_warmstart=warmstart,
+            time=physics.time + dt,
+        )
 
         def substep(d, _):
             return mjx.step(self.model, d), None
@@ -67,7 +101,6 @@ class Run(DMCEnv):
         return physics.replace(time=jnp.zeros_like(physics.time))
 
     def initialize_episode(self, key, physics):
-        physics = self.after_reset(physics)  # Physics.reset(): mj_forward at qpos0
         qpos = self.sample_joint_angles(key, physics.qpos)
         return self.settle(physics, qpos), {}
 

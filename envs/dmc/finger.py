@@ -9,8 +9,10 @@ the model in ``initialize_episode``:
   (:meth:`Spin.edit_model`); it changes the spinner's dynamics. (The site
   colours it also sets are cosmetic.)
 * Turn: ``site_size['target', 0] = target_radius`` (0.07 easy, 0.03 hard),
-  every episode the same: set on the compiled model; it enters only the
-  observation and reward.
+  every episode the same; it enters only the observation and reward, which
+  read it from the task attribute ``target_radius`` (a variant attribute:
+  one compiled step serves easy and hard); the compiled model keeps the
+  XML's site size.
 * Turn: ``site_pos['target', x/z]``: a new target every episode, on the
   circle of radius ``geom_size['cap1'].sum()`` (0.13) around the hinge anchor
   (``xanchor['hinge']`` after ``Physics.reset()``'s forward pass at ``qpos0``,
@@ -24,7 +26,7 @@ the model in ``initialize_episode``:
   in their +-110 degree ranges, the unlimited ``hinge`` uniform in [-pi, pi])
   redrawn until ``after_reset`` finds no contact
   (:meth:`DMCEnv.sample_until_no_contact`, at most 1000 draws as dm_control);
-  zero velocity.
+  zero velocity. The touch sensors of that contact-free state read 0.
 * Observation: ``position`` (proximal and distal angle sensors, tip x/z
   relative to the spinner, 4), ``velocity`` (proximal, distal, hinge joint
   velocity sensors, 3), ``touch`` (``log1p`` of the two touch sensors, 2);
@@ -45,7 +47,7 @@ import mujoco
 import numpy as np
 from dm_control.suite import finger as dm_finger
 
-from envs.dmc.base import DMCData, DMCEnv
+from envs.dmc.base import DMCData, DMCEnv, step1
 
 _SPIN_VELOCITY = float(dm_finger._SPIN_VELOCITY)
 _MAX_ATTEMPTS = 1000  # _set_random_joint_angles(max_attempts=1000)
@@ -63,6 +65,14 @@ class Finger(DMCEnv):
             return d.replace(qpos=self.randomize_limited_and_rotational_joints(k, d.qpos))
 
         return self.sample_until_no_contact(key, physics, sample, max_tries=_MAX_ATTEMPTS)
+
+    def after_reset(self, physics):
+        """The accepted initial state has no contact, so the touch sensors (the
+        model's only acceleration-stage sensors) read 0, as dm_control's
+        ``mj_forward`` gives: :func:`step1` suffices (see ``DMCEnv.after_reset``)."""
+        physics = step1(self.model, physics)
+        touch = np.flatnonzero(self._acc_sensor_mask)
+        return physics.replace(sensordata=physics.sensordata.at[touch].set(0.0))
 
     def _sensor(self, data: DMCData, name: str) -> jax.Array:
         return data.physics.sensordata[self.sensor_slice(name)]
@@ -103,9 +113,15 @@ class Spin(Finger):
 
 class Turn(Finger):
     target_radius: float
+    task_param_shapes = {"target": (2,)}
+
+    variant_attrs = ("target_radius",)  # easy and hard differ only in it
 
     def edit_model(self, mj_model: mujoco.MjModel) -> mujoco.MjModel:
-        mj_model.site("target").size[0] = self.target_radius
+        # (dm_control writes target_radius into site_size['target', 0]; here it
+        # stays a task attribute: MJX keeps site sizes as static model fields,
+        # which would make easy and hard two different compiled functions, and
+        # nothing else reads that site's size.)
         # Physics.reset() = mj_resetData + mj_forward: xanchor at qpos0.
         d = mujoco.MjData(mj_model)
         mujoco.mj_forward(mj_model, d)

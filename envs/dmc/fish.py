@@ -105,6 +105,7 @@ class Upright(Fish):
 
 class Swim(Fish):
     task = "swim"
+    task_param_shapes = {"target": (3,)}
 
     def initialize_episode(self, key, physics):
         k_pose, k_target = jax.random.split(key)
@@ -114,7 +115,8 @@ class Swim(Fish):
         return physics.replace(qpos=self.random_pose(k_pose, physics.qpos)), {"target": target}
 
     def task_params_from_physics(self, physics):
-        return {"target": jnp.asarray(np.asarray(physics.named.model.geom_pos["target"]), jnp.float32)}
+        target = np.asarray(physics.named.model.geom_pos["target"])
+        return {"target": jnp.asarray(target, jnp.float32)}
 
     def task_params_to_physics(self, physics, task):
         physics.named.model.geom_pos["target"] = np.asarray(task["target"])
@@ -128,8 +130,8 @@ class Swim(Fish):
         return self._observation(data, self.mouth_to_target(data))
 
     def get_reward(self, data: DMCData):
-        m = self.mj_model
-        radii = float(m.geom_size[self.geom_id("mouth"), 0] + m.geom_size[self.geom_id("target"), 0])
+        size = self.mj_model.geom_size
+        radii = float(size[self.geom_id("mouth"), 0] + size[self.geom_id("target"), 0])
         in_target = tolerance(
             jnp.linalg.norm(self.mouth_to_target(data)), bounds=(0.0, radii), margin=2 * radii
         )

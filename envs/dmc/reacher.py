@@ -43,6 +43,7 @@ class Reacher(DMCEnv):
     time_limit = dm_reacher._DEFAULT_TIME_LIMIT
     control_timestep = None  # dm_control's default: one physics step
     target_size: float
+    task_param_shapes = {"target": (2,)}
 
     def edit_model(self, mj_model: mujoco.MjModel) -> mujoco.MjModel:
         mj_model.geom("target").size[0] = self.target_size
@@ -74,8 +75,9 @@ class Reacher(DMCEnv):
         return obs
 
     def get_reward(self, data: DMCData):
-        m = self.mj_model
-        radii = float(m.geom_size[self.geom_id("target"), 0] + m.geom_size[self.geom_id("finger"), 0])
+        # From the (MJX) model, as dm_control reads it: easy and hard differ only there.
+        size = self.model.geom_size
+        radii = size[self.geom_id("target"), 0] + size[self.geom_id("finger"), 0]
         return tolerance(jnp.linalg.norm(self._finger_to_target(data)), (0.0, radii))
 
 

@@ -17,7 +17,9 @@ Model: ``walker.xml`` from the installed dm_control, unchanged.
 * Control timestep 0.025 s = 10 physics steps of 0.0025 s, 25 s = 1000 steps.
 
 ``Run`` uses ``_RUN_SPEED`` (8 m/s), ``Walk`` ``_WALK_SPEED`` (1 m/s),
-``Stand`` speed 0; another speed is one more three-line subclass.
+``Stand`` speed 0 (no move term); another speed is one more three-line
+subclass. ``move_speed`` is a variant attribute (``DMCEnv.variant_attrs``):
+one compiled step serves Run and Walk.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ class PlanarWalker(DMCEnv):
     time_limit = dm_walker._DEFAULT_TIME_LIMIT
     control_timestep = dm_walker._CONTROL_TIMESTEP
     move_speed: float
+    variant_attrs = ("move_speed",)  # Run and Walk differ only in it
 
     def initialize_episode(self, key, physics):
         qpos = self.randomize_limited_and_rotational_joints(key, physics.qpos)
@@ -49,17 +52,17 @@ class PlanarWalker(DMCEnv):
         obs["velocity"] = d.qvel
         return obs
 
-    def get_reward(self, data: DMCData):
+    def stand_reward(self, data: DMCData):
         d = data.physics
         torso = self.body_id("torso")
         standing = tolerance(
             d.xpos[torso, 2], bounds=(_STAND_HEIGHT, float("inf")), margin=_STAND_HEIGHT / 2
         )
         upright = (1 + d.xmat[torso, 2, 2]) / 2
-        stand_reward = (3 * standing + upright) / 4
-        if self.move_speed == 0:
-            return stand_reward
-        horizontal_velocity = d.sensordata[self.sensor_slice("torso_subtreelinvel")][0]
+        return (3 * standing + upright) / 4
+
+    def get_reward(self, data: DMCData):
+        horizontal_velocity = data.physics.sensordata[self.sensor_slice("torso_subtreelinvel")][0]
         move_reward = tolerance(
             horizontal_velocity,
             bounds=(self.move_speed, float("inf")),
@@ -67,7 +70,7 @@ class PlanarWalker(DMCEnv):
             value_at_margin=0.5,
             sigmoid="linear",
         )
-        return stand_reward * (5 * move_reward + 1) / 6
+        return self.stand_reward(data) * (5 * move_reward + 1) / 6
 
 
 class Run(PlanarWalker):
@@ -83,3 +86,7 @@ class Walk(PlanarWalker):
 class Stand(PlanarWalker):
     task = "stand"
     move_speed = 0.0
+    variant_attrs = ()
+
+    def get_reward(self, data: DMCData):
+        return self.stand_reward(data)  # dm_control: move_speed == 0
