@@ -15,8 +15,9 @@ file, so it is kept to a minimum:
 * keeping a family's checks in one test keeps its compilations on one
   ``pytest -n`` worker (with separate tests, xdist spreads them over both
   workers and each compiles everything again);
-* resets are compiled at XLA backend optimisation level 0 (``FAST_COMPILE``,
-  half the compile time; not cheetah's, which runs 200 physics steps).
+* resets, and the steps of tasks whose step runs fast, are compiled at XLA
+  backend optimisation level 0 (``FAST_COMPILE``: half the compile time, a
+  few times the run time; ``Task.fast_compile``).
 
 The compiled functions are AOT executables (``lower().compile()``): a call
 with other shapes or dtypes fails instead of silently compiling again.
@@ -36,7 +37,8 @@ Checks (per task):
   support), our first observation equals dm_control's on the same state,
   task-specific checks (contact-free resets in MuJoCo C where dm_control
   rejects penetrating states; cheetah's settling against MuJoCo C);
-* a long random rollout (``LONG`` steps from fresh resets, jit + vmap) stays
+* a long random rollout (``LONG`` jit + vmap steps from dm_control's reset
+  states and from ours, the latter started late in their episode) stays
   finite with rewards in range, and truncates exactly at step 1000.
 """
 
@@ -78,26 +80,30 @@ class Task:
     contact_free_resets: bool = False  # dm_control rejects penetrating states
     min_reward_spread: float = 0.05  # dense rewards: ptp over the parity states
     bounded_resets: bool = True  # dm_control's initial states are bounded draws (not cheetah's)
-    # XLA backend optimisation level 0 for the reset (halves its compile time;
-    # not for cheetah, whose reset runs 200 physics steps).
-    fast_reset_compile: bool = True
+    # Compiled at XLA backend optimisation level 0 (FAST_COMPILE): about half
+    # the compile time, 2-6x the run time; chosen per task where the sum drops.
+    fast_compile: tuple[str, ...] = ("reset", "step")
 
 
 TASKS = {
     "pendulum-swingup": Task("pendulum", "swingup", qpos=1e-5),
-    "walker-run": Task("walker", "run", qpos=1e-2),
-    "walker-walk": Task("walker", "walk", qpos=1e-2),
-    "cheetah-run": Task(
-        "cheetah", "run", qpos=1e-2, n_resets=64, bounded_resets=False, fast_reset_compile=False
-    ),
+    "walker-run": Task("walker", "run", qpos=5e-3, fast_compile=("reset",)),
+    "walker-walk": Task("walker", "walk", qpos=5e-3, fast_compile=("reset",)),
+    "cheetah-run": Task("cheetah", "run", qpos=1e-5, n_resets=64, bounded_resets=False),
     "reacher-easy": Task("reacher", "easy", qpos=1e-5),
     "reacher-hard": Task("reacher", "hard", qpos=1e-5),
-    "finger-spin": Task("finger", "spin", qpos=1e-3, contact_free_resets=True),
-    "finger-turn-easy": Task("finger", "turn_easy", qpos=1e-3, contact_free_resets=True),
-    "finger-turn-hard": Task("finger", "turn_hard", qpos=1e-3, contact_free_resets=True),
-    "ball_in_cup-catch": Task("ball_in_cup", "catch", qpos=1e-3, contact_free_resets=True),
-    "fish-upright": Task("fish", "upright", qpos=1e-3),
-    "fish-swim": Task("fish", "swim", qpos=1e-3),
+    "finger-spin": Task("finger", "spin", qpos=1e-4, contact_free_resets=True),
+    "finger-turn-easy": Task(
+        "finger", "turn_easy", qpos=1e-4, contact_free_resets=True, fast_compile=("reset",)
+    ),
+    "finger-turn-hard": Task(
+        "finger", "turn_hard", qpos=1e-4, contact_free_resets=True, fast_compile=("reset",)
+    ),
+    "ball_in_cup-catch": Task(
+        "ball_in_cup", "catch", qpos=2e-4, contact_free_resets=True, fast_compile=("reset",)
+    ),
+    "fish-upright": Task("fish", "upright", qpos=1e-5),
+    "fish-swim": Task("fish", "swim", qpos=1e-5),
 }
 
 # Variants of one task (the same code on other variant_params(): model arrays
@@ -187,7 +193,7 @@ def build_kit(name: str, shared: dict) -> types.SimpleNamespace:
             env_p = env.with_variant_params(jax.tree.unflatten(p_def, p))
             return jax.vmap(env_p.reset)(keys)
 
-        opts = FAST_COMPILE if spec.fast_reset_compile else None
+        opts = FAST_COMPILE if "reset" in spec.fast_compile else None
         shared["reset"] = jax.jit(reset).lower(params, keys).compile(opts)
     k.resets = shared["reset"](params, keys)
     k.observe = jax.jit(jax.vmap(env.observe))
@@ -232,7 +238,8 @@ def build_kit(name: str, shared: dict) -> types.SimpleNamespace:
             return jax.tree.leaves(s), _trace(s)
 
         a0 = jnp.zeros((2 * B, env.action_size))
-        shared["step"] = jax.jit(step).lower(params, s_leaves, a0).compile()
+        opts = FAST_COMPILE if "step" in spec.fast_compile else None
+        shared["step"] = jax.jit(step).lower(params, s_leaves, a0).compile(opts)
     actions = rng.uniform(-1, 1, (LONG, 2 * B, env.action_size)).astype(np.float32)
     actions[: k.T, :B] = k.actions
     traces = []

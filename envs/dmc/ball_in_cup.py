@@ -6,8 +6,8 @@ Model: ``ball_in_cup.xml`` from the installed dm_control, unchanged.
   in [-0.2, 0.2] and ``ball_z`` uniform in [0.2, 0.5], redrawn until
   ``after_reset`` finds no contact (dm_control's ``while penetrating:`` loop,
   :meth:`DMCEnv.sample_until_no_contact`; dm_control loops without bound,
-  the port stops after 1000 draws, which random draws never reach: about a
-  tenth of them penetrate the cup); zero velocity. (MuJoCo Playground's
+  the port stops after 1000 draws, which random draws never reach: about
+  one in six penetrates the cup); zero velocity. (MuJoCo Playground's
   ``BallInCup`` does not randomise the ball; this port does, as dm_control.)
 * Observation: ``position`` (qpos, 4), ``velocity`` (qvel, 4).
 * Reward: ``in_target``: 1 when ``|target - ball|`` (x and z) is below the

@@ -46,9 +46,15 @@ What the base class does, as ``dm_control.rl.control.Environment`` does:
   ``r_aux = -sum_i |a_i|`` (``envs.core.action_effort``) on the applied,
   clipped action.
 
+Variants of one task (walker run/walk, reacher easy/hard, finger turn
+easy/hard) are subclasses that only set constants; they differ only in
+:meth:`DMCEnv.variant_params` (the MJX model and ``variant_attrs``), so
+:meth:`DMCEnv.with_variant_params` lets one compiled function serve them all.
+
 ``EnvState.data`` is a :class:`DMCData`: the ``mjx.Data`` plus a dict of
-per-episode task parameters (fixed keys per task, ``{}`` when the task has
-none, e.g. a target position that dm_control writes into the model).
+per-episode task parameters (keys and shapes fixed per task and declared in
+``task_param_shapes``, ``{}`` when the task has none; e.g. a target position
+that dm_control writes into the model).
 """
 
 from __future__ import annotations
@@ -258,9 +264,9 @@ class DMCEnv:
     # ------------------------------------------------------------ variants
 
     # Task constants (class attributes) that the observation and reward read
-    # and in which variants of one task differ (walker's move_speed); the
-    # other differences between variants live in the model (reacher's target
-    # size, finger's target radius: dm_control writes them into the model).
+    # and in which variants of one task differ (walker's move_speed,
+    # finger-turn's target_radius); the other differences between variants
+    # live in the model's arrays (reacher's target size, in geom_size).
     variant_attrs: ClassVar[tuple[str, ...]] = ()
 
     def variant_params(self) -> dict:

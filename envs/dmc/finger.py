@@ -114,7 +114,6 @@ class Spin(Finger):
 class Turn(Finger):
     target_radius: float
     task_param_shapes = {"target": (2,)}
-
     variant_attrs = ("target_radius",)  # easy and hard differ only in it
 
     def edit_model(self, mj_model: mujoco.MjModel) -> mujoco.MjModel:
