@@ -34,6 +34,8 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     ts, _ = runner.prefill(exp.hparams, ts)
     jax.block_until_ready(ts)
     init_s = time.perf_counter() - t
+    state_bytes = sum(x.nbytes for x in jax.tree.leaves(ts))
+    buffer_bytes = sum(x.nbytes for x in jax.tree.leaves(ts.buffer))
     t = time.perf_counter()
     ts, m = runner.train(exp.hparams, ts)  # compiles
     jax.block_until_ready(ts)
@@ -52,7 +54,17 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
         "steady_s": round(elapsed, 3), "agent_steps_per_s": round(steps / elapsed, 1),
         "agent_steps_per_s_per_run": round(steps / elapsed / runs, 1),
         "r_base_last": float(m["r_base"].mean()),
+        "state_mib_per_run": round(state_bytes / runs / 2**20, 1),
+        "buffer_bytes_per_row": round(buffer_bytes / runs / buffer_capacity, 1),
+        "device_peak_gib": _peak_gib(),
     }
+
+
+def _peak_gib():
+    """Peak device memory of this process so far (None where not reported)."""
+    stats = jax.devices()[0].memory_stats() or {}
+    peak = stats.get("peak_bytes_in_use")
+    return None if peak is None else round(peak / 2**30, 2)
 
 
 def main() -> None:
@@ -79,11 +91,12 @@ def main() -> None:
         with open(args.out, "w") as f:
             json.dump(results, f, indent=1)
     print(f"\n{'env':<18}{'algo':<5}{'N':>4}{'batch':>6}{'compile s':>10}"
-          f"{'agent-steps/s':>15}{'per run':>10}  device")
+          f"{'agent-steps/s':>15}{'per run':>10}{'MiB/run':>9}  device")
     for r in results:
         print(f"{r['env']:<18}{r['algo']:<5}{r['runs']:>4}{r['batch_size']:>6}"
               f"{r['first_train_call_s']:>10.1f}{r['agent_steps_per_s']:>15.0f}"
-              f"{r['agent_steps_per_s_per_run']:>10.0f}  {r['device']}")
+              f"{r['agent_steps_per_s_per_run']:>10.0f}{r['state_mib_per_run']:>9.0f}"
+              f"  {r['device']}")
 
 
 if __name__ == "__main__":

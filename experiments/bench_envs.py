@@ -2,8 +2,10 @@
 
     python -m experiments.bench_envs --env walker-run pendulum-swingup --batch 1 32 256 4096
 
-The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps, after
-a warm-up call that compiles it; compile time is reported apart.
+The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. All
+(env, batch) programs are compiled first, ahead of time and in parallel
+threads (XLA compiles without the GIL), then each is timed alone: compile time
+is reported apart and does not overlap any timing.
 """
 
 from __future__ import annotations
@@ -11,18 +13,19 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
 import envs
 
 
-def measure(name: str, batch: int, steps: int) -> dict:
+def build(name: str, batch: int, steps: int):
+    """Compiled rollout of ``steps`` vmapped random-action steps, and its inputs."""
     env = envs.make(name)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     state = jax.jit(jax.vmap(env.reset))(keys)
 
-    @jax.jit
     def rollout(state, key):
         def body(state, k):
             a = jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
@@ -31,10 +34,15 @@ def measure(name: str, batch: int, steps: int) -> dict:
         return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
 
     t = time.perf_counter()
-    state = jax.block_until_ready(rollout(state, jax.random.PRNGKey(1)))
-    compile_s = time.perf_counter() - t
+    compiled = jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile()
+    return compiled, state, time.perf_counter() - t
+
+
+def measure(name: str, batch: int, steps: int, built=None) -> dict:
+    compiled, state, compile_s = built if built is not None else build(name, batch, steps)
+    state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))  # warm-up
     t = time.perf_counter()
-    state = jax.block_until_ready(rollout(state, jax.random.PRNGKey(2)))
+    state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(2)))
     elapsed = time.perf_counter() - t
     return {"env": name, "batch": batch, "steps": steps, "compile_s": round(compile_s, 2),
             "env_steps_per_s": round(batch * steps / elapsed, 1)}
@@ -45,16 +53,21 @@ def main() -> None:
     p.add_argument("--env", nargs="+", default=envs.names())
     p.add_argument("--batch", type=int, nargs="+", default=[1, 32, 256, 4096])
     p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--compile-threads", type=int, default=8)
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]
+    cases = [(name, b) for name in args.env for b in args.batch]
+    t = time.perf_counter()
+    with ThreadPoolExecutor(args.compile_threads) as pool:
+        built = list(pool.map(lambda c: build(c[0], c[1], args.steps), cases))
+    print(f"compiled {len(cases)} programs in {time.perf_counter() - t:.1f} s", flush=True)
     results = []
-    for name in args.env:
-        for b in args.batch:
-            r = measure(name, b, args.steps)
-            r["device"] = getattr(device, "device_kind", device.platform)
-            results.append(r)
-            print(json.dumps(r), flush=True)
+    for (name, b), bt in zip(cases, built):
+        r = measure(name, b, args.steps, bt)
+        r["device"] = getattr(device, "device_kind", device.platform)
+        results.append(r)
+        print(json.dumps(r), flush=True)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(results, f, indent=1)

@@ -1,0 +1,47 @@
+"""Print mean r_base per run over consecutive windows of a run's metrics.csv.
+
+    python -m experiments.summarize runs/pendulum-swingup/xxx/metrics.csv --window 50000
+
+One line per run: seed, w_target, phase reached and the mean r_base of each
+window of ``--window`` env steps (the paper's "last 50k steps" figure is the
+last column when the run's length is a multiple of the window).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from collections import defaultdict
+
+
+def windows(path: str, window: int, key: str = "r_base") -> dict:
+    """run -> (row of the last chunk, [mean of `key` per window])."""
+    per_run = defaultdict(list)
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            per_run[int(row["run"])].append(row)
+    out = {}
+    for run, rows in sorted(per_run.items()):
+        sums = defaultdict(list)
+        for r in rows:
+            sums[(int(r["step"]) - 1) // window].append(float(r[key]))
+        out[run] = (rows[-1], [sum(v) / len(v) for _, v in sorted(sums.items())])
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("metrics", nargs="+")
+    p.add_argument("--window", type=int, default=50_000)
+    p.add_argument("--key", default="r_base")
+    args = p.parse_args()
+    for path in args.metrics:
+        print(f"{path}: mean {args.key} per {args.window} steps")
+        for run, (last, means) in windows(path, args.window, args.key).items():
+            cells = " ".join(f"{m:.3f}" for m in means)
+            print(f"  run {run} seed {last['seed']} w_target {float(last['w_target']):.2f} "
+                  f"step {last['step']} phase {last['phase']}: {cells}")
+
+
+if __name__ == "__main__":
+    main()
