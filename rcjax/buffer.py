@@ -1,13 +1,34 @@
 """The flexible replay buffer (paper section "Reuse of past experience").
 
-A fixed-capacity ring of ``(s, a, r_base, r_aux, r_outcome, s', terminated,
-truncated)`` kept in the train state. Rewards are stored apart and mixed at
+A fixed-capacity ring of transitions ``(s, a, r_base, r_aux, r_outcome, s',
+terminated)`` kept in the train state. Rewards are stored apart and mixed at
 *sample* time with the current curriculum weight, so phase-0 data trains the
 phase-1 critic. Inserting ``n`` rows and sampling ``B`` rows are scatters and
 gathers of that many rows: O(n) and O(B), never O(capacity).
+
+Each observation is stored once (issue 6: 64 mobile-robot runs of 1M rows
+must fit one 80 GB card, and ``s'`` doubled the bytes of a row). Rows arrive
+in time order, so ``s'`` of ring row ``i`` is ``s`` of row ``i + 1`` unless
+the episode ended at ``i``. ``obs`` therefore holds, exactly (no lossy dtype):
+
+* rows ``[0, capacity)``: ``s`` of each ring row;
+* rows ``[capacity, capacity + side)``: a side ring with ``s'`` of the rows
+  where it is not the next row's ``s`` and that did not terminate: time
+  limits (the learner bootstraps from that ``s'``), or an env restarted
+  mid-episode. A time limit comes at most once per ``episode_length`` steps,
+  so with ``side = capacity // episode_length + 2 + SPARE_SLOTS`` a side slot
+  is only reused after its ring row has been overwritten;
+* the last row: ``s'`` of the newest row, whose successor is not written yet.
+
+Each ring row keeps ``next_row``, where its ``s'`` is in ``obs``. Rows that
+ended in a *termination* point at their ring successor (the next episode's
+first ``s``): not their true ``s'``, but any finite value will do, since the
+target multiplies it by ``1 - terminated = 0`` exactly.
 """
 
 from __future__ import annotations
+
+import math
 
 import jax
 import jax.numpy as jnp
@@ -18,7 +39,12 @@ from rcjax.types import Batch
 
 @struct.dataclass
 class Transitions:
-    """Rows of experience; every field has the same leading axis."""
+    """Rows of experience to insert; every field has the same leading axis.
+
+    In an auto-reset rollout ``next_obs[k]`` is ``obs[k + 1]`` (or, for the
+    last row, the next insert's first ``obs``) unless row ``k`` ended an
+    episode: the buffer keeps ``next_obs`` only where it is not.
+    """
 
     obs: jax.Array
     action: jax.Array
@@ -31,46 +57,126 @@ class Transitions:
 
 
 @struct.dataclass
+class Stored:
+    """Per ring row, everything but the observations; ``[capacity, ...]``."""
+
+    action: jax.Array
+    r_base: jax.Array
+    r_aux: jax.Array
+    r_outcome: jax.Array
+    terminated: jax.Array  # bool; handed to the learner as float32 0/1
+    next_row: jax.Array  # int32: the row of ``obs`` that holds s' (>= capacity: a side slot)
+
+
+@struct.dataclass
 class BufferState:
-    data: Transitions  # [capacity, ...]
-    position: jax.Array  # int32: next row to write
+    obs: jax.Array  # [capacity + side + 1, obs_size], layout in the module docstring
+    data: Stored
+    position: jax.Array  # int32: next ring row to write
     size: jax.Array  # int32: valid rows, <= capacity
+    side_position: jax.Array  # int32: next side slot to write, in [0, side)
 
     @property
     def capacity(self) -> int:
-        return self.data.obs.shape[0]
+        return self.data.next_row.shape[0]
+
+    @property
+    def side(self) -> int:
+        return self.obs.shape[0] - self.capacity - 1
 
 
-def init(capacity: int, obs_size: int, action_size: int) -> BufferState:
-    def zeros(*shape):
-        return jnp.zeros((capacity, *shape), jnp.float32)
+SPARE_SLOTS = 8  # side slots for breaks that are not time limits (e.g. a resume)
 
-    data = Transitions(
-        obs=zeros(obs_size),
+
+def side_capacity(capacity: int, episode_length: int) -> int:
+    """Side slots for ``s'`` that is not the next row's ``s``: more than the
+    time limits one ring of ``capacity`` rows can hold (at most one per
+    ``episode_length`` steps), plus ``SPARE_SLOTS`` for other breaks per ring."""
+    return capacity // max(int(episode_length), 1) + 2 + SPARE_SLOTS
+
+
+def init(capacity: int, obs_size: int, action_size: int, episode_length: int) -> BufferState:
+    def zeros(*shape, dtype=jnp.float32):
+        return jnp.zeros((capacity, *shape), dtype)
+
+    side = side_capacity(capacity, episode_length)
+    data = Stored(
         action=zeros(action_size),
         r_base=zeros(),
         r_aux=zeros(),
         r_outcome=zeros(),
-        next_obs=zeros(obs_size),
-        terminated=zeros(),
-        truncated=zeros(),
+        terminated=zeros(dtype=jnp.bool_),
+        # Successor pointers from the start: never-written rows are never
+        # sampled, but every pointer stays in bounds.
+        next_row=(jnp.arange(capacity, dtype=jnp.int32) + 1) % capacity,
     )
     zero = jnp.zeros((), jnp.int32)
-    return BufferState(data=data, position=zero, size=zero)
+    return BufferState(
+        obs=jnp.zeros((capacity + side + 1, obs_size), jnp.float32),
+        data=data, position=zero, size=zero, side_position=zero,
+    )
+
+
+def _differ(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Whether two observations differ in any bit (so -0.0 != 0.0, NaN == NaN)."""
+    bits = jax.lax.bitcast_convert_type
+    return jnp.any(bits(a, jnp.uint32) != bits(b, jnp.uint32), axis=-1)
 
 
 def insert(buffer: BufferState, rows: Transitions) -> BufferState:
-    """Writes ``n`` rows at the ring position, wrapping around (n <= capacity)."""
+    """Writes ``n`` time-ordered rows at the ring position, wrapping around
+    (n <= capacity); every write is a scatter of O(n) rows.
+
+    A row keeps its own ``s'`` (in a side slot) only where that is not the
+    next row's ``s`` and the row did not terminate: at a time limit, or where
+    the env restarted mid-episode (a host env found stale after a resume).
+    ``rows.truncated`` is therefore not needed, and ``s'`` is exact for any
+    stream whose breaks fit the side ring (see ``side_capacity``).
+    """
     n = rows.obs.shape[0]
-    capacity = buffer.capacity
+    capacity, side = buffer.capacity, buffer.side
     if n > capacity:
         raise ValueError(f"cannot insert {n} rows into a buffer of capacity {capacity}")
-    index = (buffer.position + jnp.arange(n)) % capacity
-    data = jax.tree.map(lambda store, new: store.at[index].set(new), buffer.data, rows)
+    k = jnp.arange(n, dtype=jnp.int32)
+    index = (buffer.position + k) % capacity
+    terminated = rows.terminated > 0
+    drop = buffer.obs.shape[0]  # an out-of-bounds row: the scatter skips it
+    last = capacity + side  # the newest row's s'
+
+    # The previous newest row's successor is this chunk's first row: only now
+    # can its s' be checked. If it breaks, it takes the first free side slot.
+    prev = (buffer.position - 1) % capacity
+    prev_break = ((buffer.size > 0) & ~buffer.data.terminated[prev[None]][0]
+                  & _differ(buffer.obs[last], rows.obs[0]))
+    first = buffer.side_position + prev_break.astype(jnp.int32)
+
+    successor = rows.obs[jnp.minimum(k + 1, n - 1)]
+    breaks = ~terminated & (k < n - 1) & _differ(rows.next_obs, successor)
+    # The j-th break of this chunk takes the j-th free side slot. A ring turn
+    # holds fewer breaks than side slots (side_capacity): no live slot is reused.
+    slot = capacity + (first + jnp.cumsum(breaks, dtype=jnp.int32) - 1) % side
+    next_row = jnp.where(breaks, slot, (index + 1) % capacity)
+    prev_slot = capacity + buffer.side_position % side
+
+    obs = buffer.obs.at[jnp.where(prev_break, prev_slot, drop)].set(buffer.obs[last], mode="drop")
+    obs = obs.at[index].set(rows.obs)
+    obs = obs.at[jnp.where(breaks, slot, drop)].set(rows.next_obs, mode="drop")
+    # The newest row's successor is not written yet: keep its s' apart.
+    obs = obs.at[last].set(jax.lax.index_in_dim(rows.next_obs, n - 1, keepdims=False))
+
+    data = buffer.data.replace(next_row=buffer.data.next_row.at[
+        jnp.where(prev_break, prev, capacity)].set(prev_slot, mode="drop"))
+    new = Stored(
+        action=rows.action, r_base=rows.r_base, r_aux=rows.r_aux, r_outcome=rows.r_outcome,
+        terminated=terminated, next_row=next_row,
+    )
+    data = jax.tree.map(lambda store, x: store.at[index].set(x.astype(store.dtype)), data, new)
     return BufferState(
+        obs=obs,
         data=data,
         position=(buffer.position + n) % capacity,
         size=jnp.minimum(buffer.size + n, capacity),
+        side_position=(first + breaks.sum(dtype=jnp.int32)) % side,
     )
 
 
@@ -88,15 +194,34 @@ def curriculum_reward(r_base, r_aux, r_outcome, w):
     return r_outcome + (1.0 - w) * r_base + w * r_aux
 
 
+def gather(buffer: BufferState, index: jax.Array, w: jax.Array) -> Batch:
+    """The rows at ring ``index`` (any shape) with ``r_w`` at weight ``w``: O(index.size)."""
+    rows = jax.tree.map(lambda x: x[index], buffer.data)
+    # The newest row's successor slot holds the oldest row (or nothing yet).
+    newest = (buffer.position - 1) % buffer.capacity
+    next_row = jnp.where(index == newest, buffer.capacity + buffer.side, rows.next_row)
+    return Batch(
+        obs=buffer.obs[index],
+        action=rows.action,
+        reward=curriculum_reward(rows.r_base, rows.r_aux, rows.r_outcome, w),
+        next_obs=buffer.obs[next_row],
+        terminated=rows.terminated.astype(jnp.float32),
+    )
+
+
 def sample(buffer: BufferState, key: jax.Array, shape: tuple[int, ...], w: jax.Array) -> Batch:
     """Uniformly samples rows of shape ``shape`` (e.g. ``(steps, batch)``) with
     ``r_w`` formed from the *current* weight ``w``."""
     index = jax.random.randint(key, shape, 0, jnp.maximum(buffer.size, 1))
-    rows = jax.tree.map(lambda x: x[index], buffer.data)
-    return Batch(
-        obs=rows.obs,
-        action=rows.action,
-        reward=curriculum_reward(rows.r_base, rows.r_aux, rows.r_outcome, w),
-        next_obs=rows.next_obs,
-        terminated=rows.terminated,
-    )
+    return gather(buffer, index, w)
+
+
+def bytes_per_row(buffer) -> float:
+    """Bytes of one run's buffer per stored transition (all leaves / capacity).
+
+    Takes a ``BufferState`` or its ``jax.eval_shape``, so the figure for a
+    large buffer costs no memory.
+    """
+    leaves = jax.tree.leaves(buffer)
+    total = sum(math.prod(x.shape) * jnp.dtype(x.dtype).itemsize for x in leaves)
+    return total / buffer.capacity

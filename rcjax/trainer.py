@@ -119,7 +119,8 @@ def init(cfg: TrainConfig, env: Env, hp: HParams, key: jax.Array) -> TrainState:
     k_agent, k_env, k_pool, key = jax.random.split(key, 4)
     return TrainState(
         agent=algo.init(k_agent, env.observation_size, env.action_size, cfg.agent, hp.agent),
-        buffer=rb.init(cfg.buffer_capacity, env.observation_size, env.action_size),
+        buffer=rb.init(cfg.buffer_capacity, env.observation_size, env.action_size,
+                       env.episode_length),
         curriculum=curriculum.init(cfg.curriculum, hp.curriculum),
         env_state=env.reset(k_env),
         pool=jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool)),
