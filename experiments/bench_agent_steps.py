@@ -35,7 +35,7 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     jax.block_until_ready(ts)
     init_s = time.perf_counter() - t
     state_bytes = sum(x.nbytes for x in jax.tree.leaves(ts))
-    buffer_bytes = sum(x.nbytes for x in jax.tree.leaves(ts.buffer))
+    buffer_bytes = sum(x.nbytes for x in jax.tree.leaves(ts.buffer))  # all runs
     t = time.perf_counter()
     ts, m = runner.train(exp.hparams, ts)  # compiles
     jax.block_until_ready(ts)
