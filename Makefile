@@ -10,7 +10,7 @@ export JAX_PLATFORMS ?= cpu
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e '.[dev,maniskill]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -25,7 +25,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check rcjax envs experiments tests
 
 bench: $(STAMP)
-	$(BIN)/python -m experiments.bench_agent_steps $(ARGS)
+	$(BIN)/python -m experiments.bench_suite $(ARGS)
 
 clean:
 	rm -rf $(VENV) runs

@@ -28,6 +28,10 @@ _REGISTRY: dict[str, tuple[str, str]] = {
     "fish-upright": ("envs.dmc.fish", "Upright"),
     "fish-swim": ("envs.dmc.fish", "Swim"),
     "mobile-robot": ("envs.mobile_robot.env", "MobileRobot"),
+    "PickCubeMO-v1": ("envs.maniskill.tasks", "PickCube"),
+    "PullCubeMO-v1": ("envs.maniskill.tasks", "PullCube"),
+    "PullCubeToolMO-v1": ("envs.maniskill.tasks", "PullCubeTool"),
+    "LiftPegUprightMO-v1": ("envs.maniskill.tasks", "LiftPegUpright"),
     # Probe environments with known values (tests and debugging).
     "probe-constant": ("envs.probes", "ConstantReward"),
     "probe-action": ("envs.probes", "ActionReward"),

@@ -230,6 +230,12 @@ def main() -> None:
         except ConfigError as e:
             print(f"rcjax: error: {e}", file=sys.stderr)
             raise SystemExit(2) from None
+        except Exception as e:
+            # A host env (ManiSkill worker) failed inside the compiled call: the
+            # bridge has printed its one-line cause; JAX's traceback adds nothing.
+            if "HostEnvError" in str(e):
+                raise SystemExit(1) from None
+            raise
 
     try:
         _precheck(sys.argv[1:])

@@ -1,0 +1,308 @@
+"""Host side of the ManiSkill3 bridge (SPEC section 6, issue 5).
+
+``HostPool`` keeps one worker process per vmapped run (ManiSkill's CPU backend
+holds one env per process); slot ``i`` of the pool is row ``i`` of the runs
+axis. ``batched_callback`` turns a host function over the whole ``[N, ...]``
+batch into something JAX can call from inside ``jit``, ``lax.scan`` and one
+``vmap``: a ``custom_vmap`` whose batching rule issues a single *ordered*
+``io_callback`` for all ``N`` rows (JAX refuses to vmap an ordered callback,
+and one call per step for all runs is what lets the workers step in parallel).
+Unbatched, the same callback sees a batch of one.
+
+Every episode has a *token*: a number the pool hands out when it resets a slot.
+A state whose token is not the slot's current one (a pending reset, or a state
+restored from a checkpoint written by another process) is reset before it is
+acted on (``prepare``), so an episode's first observation is always the reset
+observation of the env that is then stepped.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import os
+import secrets
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from multiprocessing.connection import Connection
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import custom_batching
+from jax.experimental import io_callback
+
+try:  # the CLI prints a ConfigError as one line (rcjax/train.py)
+    from rcjax.config import ConfigError as _SetupError
+except ImportError:  # envs used without the trainer
+    _SetupError = ValueError
+
+WORKER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worker.py")
+REPLY_TIMEOUT_S = float(os.environ.get("RCJAX_MANISKILL_TIMEOUT", "300"))
+
+
+class HostEnvError(RuntimeError):
+    """A host env failed (a dead worker, a wrong action shape, an env error)."""
+
+
+class ManiSkillMissing(_SetupError):
+    """The ``maniskill`` extra is not installed."""
+
+
+def require_maniskill() -> None:
+    """Fails at ``envs.make`` (not inside a compiled run) when the extra is missing.
+
+    Only looks the packages up: importing them (torch, SAPIEN) is the workers' job.
+    """
+    import importlib.util
+
+    missing = []
+    for name in ("mani_skill", "sapien", "torch", "gymnasium"):
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):  # ValueError: sys.modules[name] is None
+            found = False
+        if not found:
+            missing.append(name)
+    if missing:
+        raise ManiSkillMissing(
+            f"ManiSkill3 is not installed (missing: {', '.join(missing)}); install the extra "
+            f"with: pip install -e '.[maniskill]' (docs/maniskill.md)")
+
+
+class _Worker:
+    """One worker process and its socket."""
+
+    def __init__(self, slot: int, task: str, kwargs: dict):
+        self.slot, self.task = slot, task
+        parent, child = socket.socketpair()
+        self.log = tempfile.TemporaryFile(mode="w+")  # the worker's stderr, for error messages
+        env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        self.proc = subprocess.Popen(
+            [sys.executable, WORKER, str(child.fileno()), task, json.dumps(kwargs)],
+            pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=self.log, env=env, close_fds=True)
+        child.close()
+        self.conn = Connection(parent.detach())
+
+    def send(self, msg) -> None:
+        try:
+            self.conn.send(msg)
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            pass  # reported by recv(), which sees the exit code
+
+    def recv(self):
+        """The payload of the next ``("ok", payload)``; raises ``HostEnvError`` otherwise."""
+        deadline = time.monotonic() + REPLY_TIMEOUT_S
+        while True:
+            try:
+                if self.conn.poll(0.5):
+                    status, payload = self.conn.recv()
+                    break
+            except (EOFError, OSError):
+                self.proc.wait(timeout=5)
+                raise HostEnvError(self._died()) from None
+            if self.proc.poll() is not None:
+                raise HostEnvError(self._died())
+            if time.monotonic() > deadline:
+                raise HostEnvError(f"ManiSkill worker {self.slot} ({self.task}, pid "
+                                   f"{self.proc.pid}) did not answer within "
+                                   f"{REPLY_TIMEOUT_S:.0f} s")
+        if status != "ok":
+            raise HostEnvError(f"ManiSkill worker {self.slot} ({self.task}): {payload}")
+        return payload
+
+    def _died(self) -> str:
+        self.log.seek(0)
+        lines = [ln.strip() for ln in self.log.read().splitlines() if ln.strip()]
+        last = f"; its last stderr line: {lines[-1]}" if lines else ""
+        return (f"ManiSkill worker {self.slot} ({self.task}, pid {self.proc.pid}) died "
+                f"(exit code {self.proc.returncode}){last}")
+
+    def close(self) -> None:
+        self.send(("close", None))
+        try:
+            self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.conn.close()
+        self.log.close()
+
+
+class HostPool:
+    """The worker processes of one task configuration, grown on demand."""
+
+    def __init__(self, task: str, sizes: tuple[int, int, int], kwargs: dict):
+        self.task, self.sizes, self.kwargs = task, sizes, kwargs
+        self.workers: list[_Worker | None] = []
+        self.tokens = np.zeros(0, np.int32)  # current episode token per slot (-1: none)
+        self._next_token = secrets.randbelow(2**30)  # differs between processes
+
+    # -- workers ---------------------------------------------------------
+    def ensure(self, n: int) -> None:
+        """Slots ``0..n-1`` have a live worker (started in parallel)."""
+        if len(self.workers) < n:
+            self.workers += [None] * (n - len(self.workers))
+            self.tokens = np.concatenate([self.tokens, -np.ones(n - len(self.tokens), np.int32)])
+        for i in range(n):
+            w = self.workers[i]
+            if w is not None and w.proc.poll() is not None:
+                # A worker that died between calls is an error, not a silent restart:
+                # the run stops here; the next call (a resume) starts a fresh one.
+                message = w._died()
+                self._drop(i)
+                raise HostEnvError(message)
+        started = []
+        for i in range(n):
+            if self.workers[i] is None:
+                self.workers[i] = _Worker(i, self.task, self.kwargs)
+                self.tokens[i] = -1
+                started.append(i)
+        errors = []
+        for i in started:
+            try:
+                sizes = tuple(self.workers[i].recv())
+            except HostEnvError as e:
+                errors.append(str(e))
+                self._drop(i)
+                continue
+            if sizes != self.sizes:
+                errors.append(f"ManiSkill worker {i} ({self.task}) has (obs, action, arm "
+                              f"joints) sizes {sizes}, expected {self.sizes}")
+                self._drop(i)
+        if errors:
+            raise HostEnvError(errors[0])
+
+    def _drop(self, i: int) -> None:
+        w, self.workers[i] = self.workers[i], None
+        self.tokens[i] = -1
+        if w is not None:
+            if w.proc.poll() is None:
+                w.proc.kill()
+            w.proc.wait()
+
+    def _gather(self, slots) -> list:
+        """Every reply of ``slots`` (so the protocol stays in step), then the first error."""
+        out, errors = [], []
+        for i in slots:
+            try:
+                out.append(self.workers[i].recv())
+            except HostEnvError as e:
+                errors.append(str(e))
+                out.append(None)
+                if self.workers[i].proc.poll() is not None:
+                    self._drop(i)
+                else:
+                    self.tokens[i] = -1  # its episode is in an unknown state
+        if errors:
+            raise HostEnvError(errors[0])
+        return out
+
+    def close(self) -> None:
+        for i, w in enumerate(self.workers):
+            if w is not None:
+                w.close()
+                self.workers[i] = None
+        self.tokens[:] = -1
+
+    # -- the two host functions (whole batch of N rows) -------------------
+    def prepare(self, pending, token, seed):
+        """Resets the slots whose state is pending or stale; returns
+        ``(was_reset [N], obs [N, D], qvel_arm [N, J], token [N])``."""
+        n = pending.shape[0]
+        self.ensure(n)
+        need = (pending > 0) | (token != self.tokens[:n])
+        obs = np.zeros((n, self.sizes[0]), np.float32)
+        qvel = np.zeros((n, self.sizes[2]), np.float32)
+        token = token.astype(np.int32).copy()
+        slots = np.nonzero(need)[0]
+        for i in slots:
+            self.workers[i].send(("reset", int(seed[i])))
+        for i, (o, q) in zip(slots, self._gather(slots)):
+            obs[i], qvel[i] = o, q
+            self._next_token = (self._next_token + 1) % (2**31 - 1)
+            token[i] = self.tokens[i] = self._next_token
+        return need, obs, qvel, token
+
+    def step(self, token, action):
+        """Steps every slot with its row of ``action``; returns
+        ``(obs [N, D], r_base [N], success [N], terminated [N], qvel_arm [N, J])``."""
+        n = token.shape[0]
+        if action.shape != (n, self.sizes[1]):
+            raise HostEnvError(f"{self.task}: actions of shape {action.shape[1:]} for "
+                               f"{n} env(s); expected ({self.sizes[1]},) per env")
+        if not np.isfinite(action).all():
+            raise HostEnvError(f"{self.task}: the policy produced a non-finite action")
+        self.ensure(n)
+        stale = np.nonzero(token != self.tokens[:n])[0]
+        if stale.size:
+            raise HostEnvError(
+                f"{self.task}: step() got a state whose host env is elsewhere (slot "
+                f"{stale[0]}); call env.prepare(state) after env.reset and before each step "
+                f"(the trainer does)")
+        for i in range(n):
+            self.workers[i].send(("step", action[i]))
+        rows = self._gather(range(n))
+        obs, r, success, terminated, qvel = (np.stack([np.asarray(row[k]) for row in rows])
+                                             for k in range(5))
+        return (obs.astype(np.float32), r.astype(np.float32), success.astype(np.float32),
+                terminated.astype(np.float32), qvel.astype(np.float32))
+
+
+_POOLS: dict[str, HostPool] = {}
+
+
+def pool_for(task: str, sizes: tuple[int, int, int], kwargs: dict) -> HostPool:
+    """One pool per task configuration and process (every ``envs.make`` shares it)."""
+    key = json.dumps([task, kwargs], sort_keys=True)
+    if key not in _POOLS:
+        _POOLS[key] = HostPool(task, sizes, kwargs)
+    return _POOLS[key]
+
+
+@atexit.register
+def close_all() -> None:
+    for pool in _POOLS.values():
+        pool.close()
+
+
+def _reporting(fn):
+    """Host functions print their error as one line before JAX wraps it in its own."""
+
+    def wrapped(*args):
+        try:
+            return fn(*[np.asarray(a) for a in args])
+        except HostEnvError as e:
+            print(f"rcjax: error: {e} (the run's last checkpoint is unaffected; continue "
+                  f"with resume=RUN_DIR)", file=sys.stderr, flush=True)
+            raise
+
+    return wrapped
+
+
+def batched_callback(host_fn, out_shapes, *args):
+    """``host_fn`` over the whole runs batch, callable from jitted, vmapped code.
+
+    ``out_shapes(n)`` gives the result's ``ShapeDtypeStruct`` pytree for ``n``
+    rows. Unbatched, ``host_fn`` sees ``n = 1``; under one ``vmap`` of size
+    ``N`` it sees all ``N`` rows at once, in one ordered callback.
+    """
+    host = _reporting(host_fn)
+
+    @custom_batching.custom_vmap
+    def call(*xs):
+        out = io_callback(host, out_shapes(1), *[x[None] for x in xs], ordered=True)
+        return jax.tree.map(lambda o: o[0], out)
+
+    @call.def_vmap
+    def call_batched(axis_size, in_batched, *xs):
+        xs = [x if b else jnp.broadcast_to(x, (axis_size, *x.shape))
+              for x, b in zip(xs, in_batched)]
+        out = io_callback(host, out_shapes(axis_size), *xs, ordered=True)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return call(*args)
