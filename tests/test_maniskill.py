@@ -233,3 +233,47 @@ def test_cli_trains_and_resumes(tmp_path):
     # and the resumed process resets that stale state: its episodes end at 290 and 340
     # (without the reset they would end at 250, 300 and 350).
     assert [float(r["episodes"]) for r in rows] == [2.0, 2.0, 2.0]
+
+
+def _workers_of(pid: int) -> list[int]:
+    """Pids of the ManiSkill worker processes the process ``pid`` started."""
+    out = subprocess.run(["pgrep", "-P", str(pid), "-f", "worker.py"], capture_output=True,
+                         text=True)
+    return [int(p) for p in out.stdout.split()]
+
+
+def test_cli_dead_worker_is_one_line_and_the_checkpoint_resumes(tmp_path):
+    """A worker killed mid-run: the CLI prints one error line (no traceback) and
+    exits 1; the last checkpoint resumes to the result's usual row layout."""
+    import csv
+    import time
+
+    run_dir = tmp_path / "run"
+    tiny = ["env=PickCubeMO-v1", "hidden=[16]", "batch_size=16", "buffer_capacity=2000",
+            "chunk_steps=100", "prefill_steps=100", "progress=false", "tensorboard=false",
+            "checkpoint_every=1"]
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    proc = subprocess.Popen([sys.executable, "-m", "rcjax.train", *tiny, "total_steps=3000",
+                             f"run_dir={run_dir}"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.time() + 600
+        while not (run_dir / "metrics.csv").exists() and time.time() < deadline:
+            assert proc.poll() is None, proc.communicate()[1][-3000:]
+            time.sleep(0.5)
+        # The first row is the prefill chunk's; the kill lands while the train
+        # program (chunk 2) compiles or runs, so the checkpoint is at step 100.
+        workers = _workers_of(proc.pid)
+        assert workers, "no ManiSkill worker found"
+        os.kill(workers[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=600)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    errors = [ln for ln in err.splitlines() if ln.startswith("rcjax: error")]
+    assert len(errors) == 1 and "died" in errors[0], err[-3000:]
+    out = cli(f"resume={run_dir}", "total_steps=300")
+    assert out.returncode == 0, out.stderr[-3000:]
+    with open(run_dir / "metrics.csv") as f:
+        assert [int(r["step"]) for r in csv.DictReader(f)] == [100, 200, 300]
