@@ -28,7 +28,10 @@ def main():
         states[name] = ts
         leaf = jax.tree.leaves(ts.agent)[0]
         out[f"{name}_shards"] = len(leaf.sharding.device_set)
-    diffs = [float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) if a.size else 0.0
+    def as_f64(x):  # bool and integer leaves too (the buffer's `terminated` is bool)
+        return np.asarray(x).astype(np.float64)
+
+    diffs = [float(np.max(np.abs(as_f64(a) - as_f64(b)))) if a.size else 0.0
              for a, b in zip(jax.tree.leaves(states["one"]), jax.tree.leaves(states["all"]))]
     out["max_abs_diff"] = max(diffs)
     out["identical"] = all(d == 0.0 for d in diffs)
