@@ -19,7 +19,7 @@ train: $(STAMP)
 	$(BIN)/python -m rcjax.train env=walker-run $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 $(ARGS)
+	$(BIN)/python -m pytest -n 2 --durations=15 $(ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check rcjax envs experiments tests

@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from np_oracle import np_mlp, np_twin
 
 from rcjax import td3
 from rcjax.types import Batch
@@ -16,22 +17,6 @@ update = jax.jit(td3.update, static_argnums=3)  # one compile serves every test
 
 
 # ---------------------------------------------------------------- numpy oracle
-def np_mlp(p, x):
-    n = len(p)
-    for i in range(n):
-        x = x @ np.asarray(p[f"Dense_{i}"]["kernel"], np.float64) + np.asarray(
-            p[f"Dense_{i}"]["bias"], np.float64)
-        if i < n - 1:
-            x = np.maximum(x, 0.0)
-    return x
-
-
-def np_twin(params, obs, act):
-    p = params["params"]["VmapMLP_0"]
-    x = np.concatenate([obs, act], -1)
-    return np.stack([np_mlp(jax.tree.map(lambda a, i=i: a[i], p), x)[..., 0] for i in range(2)], -1)
-
-
 def np_actor(params, obs):
     return np.tanh(np_mlp(params["params"]["MLP_0"], obs))
 

@@ -1,0 +1,23 @@
+"""Numpy (float64) forward passes of the flax networks: the oracle the SAC and
+TD3 loss tests compute their hand-made targets with."""
+
+import jax
+import numpy as np
+
+
+def np_mlp(p, x):
+    """``rcjax.networks.MLP`` with parameters ``p`` (the ``Dense_i`` dicts)."""
+    n = len(p)
+    for i in range(n):
+        x = x @ np.asarray(p[f"Dense_{i}"]["kernel"], np.float64) + np.asarray(
+            p[f"Dense_{i}"]["bias"], np.float64)
+        if i < n - 1:
+            x = np.maximum(x, 0.0)
+    return x
+
+
+def np_twin(params, obs, act):
+    """``rcjax.networks.TwinCritic``: both Q-values, ``[..., 2]``."""
+    p = params["params"]["VmapMLP_0"]
+    x = np.concatenate([obs, act], -1)
+    return np.stack([np_mlp(jax.tree.map(lambda a, i=i: a[i], p), x)[..., 0] for i in range(2)], -1)
