@@ -105,13 +105,14 @@ def test_hydra_multirun_runs_each_job_in_its_own_directory(tmp_path):
         assert len(read_csv(job_dir / "metrics.csv")) == 3
 
 
-def test_mobile_robot_trains_rc_sac_sac_rc_td3_td3_and_reports_success(tmp_path):
+@pytest.mark.parametrize("curriculum", ["rc", "none"])  # RC-SAC, RC-TD3 / SAC, TD3
+def test_mobile_robot_trains_with_sac_and_td3_and_reports_success(tmp_path, curriculum):
     tiny = [a for a in TINY if not a.startswith("env=")]
-    out = cli("-m", *tiny, "env=mobile-robot", "algo=sac,td3", "curriculum=rc,none",
+    out = cli("-m", *tiny, "env=mobile-robot", "algo=sac,td3", f"curriculum={curriculum}",
               "total_steps=300", "reset_pool=4", f"hydra.sweep.dir={tmp_path}/sweep",
               cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    for job in ("0", "1", "2", "3"):
+    for job in ("0", "1"):
         rows = read_csv(tmp_path / "sweep" / job / "metrics.csv")
         assert len(rows) == 3 and "success_rate" in rows[0]
         assert all(r["r_base"] != "nan" for r in rows)
