@@ -27,13 +27,14 @@ before the policy acts, and the trainer calls it at the top of every step.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from envs.core import EnvState, next_state
+from envs.core import EnvState, initial_state, next_state
 from envs.maniskill import bridge
 
 
@@ -113,10 +114,8 @@ class ManiSkillEnv:
                         prev_action=jnp.zeros((t.action_size,), jnp.float32),
                         prev_qvel=jnp.zeros((t.arm_joints,), jnp.float32))
         zero = jnp.zeros((), jnp.float32)
-        return EnvState(data=data, obs=jnp.zeros((t.observation_size,), jnp.float32),
-                        r_base=zero, r_aux=zero, r_outcome=zero, terminated=zero,
-                        truncated=zero, t=jnp.zeros((), jnp.int32),
-                        info={"success": zero, "success_once": zero})
+        return initial_state(data, jnp.zeros((t.observation_size,), jnp.float32),
+                             {"success": zero, "success_once": zero})
 
     def prepare(self, state: EnvState) -> EnvState:
         """The state ready to act on: a pending or stale one (its host env is
@@ -126,19 +125,13 @@ class ManiSkillEnv:
         was_reset, obs, qvel, token = bridge.batched_callback(
             self.pool.prepare, self._prepare_shapes, d.pending, d.token, d.seed)
 
-        def pick(fresh, old):
-            return jnp.where(was_reset, fresh, old)
-
         zero = jnp.zeros((), jnp.float32)
-        data = HostData(pending=jnp.zeros((), jnp.float32), seed=d.seed, token=token,
-                        prev_action=pick(jnp.zeros_like(d.prev_action), d.prev_action),
-                        prev_qvel=pick(qvel, d.prev_qvel))
-        return EnvState(
-            data=data, obs=pick(obs, state.obs), r_base=pick(zero, state.r_base),
-            r_aux=pick(zero, state.r_aux), r_outcome=pick(zero, state.r_outcome),
-            terminated=pick(zero, state.terminated), truncated=pick(zero, state.truncated),
-            t=pick(jnp.zeros((), jnp.int32), state.t),
-            info=jax.tree.map(lambda x: pick(zero, x), state.info))
+        kept = HostData(pending=zero, seed=d.seed, token=token, prev_action=d.prev_action,
+                        prev_qvel=d.prev_qvel)
+        fresh = kept.replace(prev_action=jnp.zeros_like(d.prev_action), prev_qvel=qvel)
+        fresh = initial_state(fresh, obs, jax.tree.map(jnp.zeros_like, state.info))
+        return jax.tree.map(lambda f, o: jnp.where(was_reset, f, o), fresh,
+                            state.replace(data=kept))
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         """One ManiSkill step of the host env behind ``state`` (prepared)."""
@@ -158,21 +151,8 @@ class ManiSkillEnv:
                           info=info)
 
 
-class PickCube(ManiSkillEnv):
-    def __init__(self, **kw):
-        super().__init__("PickCubeMO-v1", **kw)
-
-
-class PullCube(ManiSkillEnv):
-    def __init__(self, **kw):
-        super().__init__("PullCubeMO-v1", **kw)
-
-
-class PullCubeTool(ManiSkillEnv):
-    def __init__(self, **kw):
-        super().__init__("PullCubeToolMO-v1", **kw)
-
-
-class LiftPegUpright(ManiSkillEnv):
-    def __init__(self, **kw):
-        super().__init__("LiftPegUprightMO-v1", **kw)
+# The registry's factories (envs/__init__.py): one per task name.
+PickCube = functools.partial(ManiSkillEnv, "PickCubeMO-v1")
+PullCube = functools.partial(ManiSkillEnv, "PullCubeMO-v1")
+PullCubeTool = functools.partial(ManiSkillEnv, "PullCubeToolMO-v1")
+LiftPegUpright = functools.partial(ManiSkillEnv, "LiftPegUprightMO-v1")
