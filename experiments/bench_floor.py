@@ -55,7 +55,7 @@ def agent_step_flops(env_name: str, algo: str = "sac") -> dict:
     agent = impl.init(jax.random.PRNGKey(0), env.observation_size, env.action_size,
                       cfg.agent, hp.agent)
     buffer = rb.init(cfg.buffer_capacity, env.observation_size, env.action_size,
-                     env.episode_length)
+                     env.episode_length, min_insert=cfg.chunk_steps)
     k = impl.steps_per_update(cfg.agent)
     batch = rb.sample(buffer, jax.random.PRNGKey(1), (k, cfg.batch_size), jnp.float32(0.5))
     key = jax.random.PRNGKey(2)

@@ -13,11 +13,11 @@ the episode ended at ``i``. ``obs`` therefore holds, exactly (no lossy dtype):
 
 * rows ``[0, capacity)``: ``s`` of each ring row;
 * rows ``[capacity, capacity + side)``: a side ring with ``s'`` of the rows
-  where it is not the next row's ``s`` and that did not terminate: time
-  limits (the learner bootstraps from that ``s'``), or an env restarted
-  mid-episode. A time limit comes at most once per ``episode_length`` steps,
-  so with ``side = capacity // episode_length + 2 + SPARE_SLOTS`` a side slot
-  is only reused after its ring row has been overwritten;
+  where it is not the next row's ``s`` and that did not terminate (a
+  *break*): time limits (the learner bootstraps from that ``s'``), or an env
+  restarted between two inserts (a host env found stale after a resume). A
+  side slot is reused only after its ring row has been overwritten (see
+  :func:`side_capacity`), so ``s'`` is exact for every stream;
 * the last row: ``s'`` of the newest row, whose successor is not written yet.
 
 Each ring row keeps ``next_row``, where its ``s'`` is in ``obs``. Rows that
@@ -75,6 +75,7 @@ class BufferState:
     position: jax.Array  # int32: next ring row to write
     size: jax.Array  # int32: valid rows, <= capacity
     side_position: jax.Array  # int32: next side slot to write, in [0, side)
+    min_insert: int = struct.field(pytree_node=False, default=1)  # fewest rows per insert
 
     @property
     def capacity(self) -> int:
@@ -85,21 +86,30 @@ class BufferState:
         return self.obs.shape[0] - self.capacity - 1
 
 
-SPARE_SLOTS = 8  # side slots for breaks that are not time limits (e.g. a resume)
+def side_capacity(capacity: int, episode_length: int, min_insert: int) -> int:
+    """Side slots: more than the breaks that ``capacity`` consecutive rows can hold.
+
+    Slots go to breaks in row order, so a slot is reused ``side`` breaks after
+    its row's; that row is overwritten ``capacity`` rows later. Within any
+    ``capacity - 1`` consecutive rows there are at most ``(capacity - 1) //
+    episode_length + 1`` time limits (an episode is truncated only at
+    ``t = episode_length``, ``envs.core``) and at most ``(capacity - 1) //
+    min_insert + 1`` restarts (a restart can only break the link between two
+    inserts, which hold ``min_insert`` rows or more). Fewer breaks than
+    ``side`` there: no live slot is ever reused.
+    """
+    episode_length, min_insert = max(int(episode_length), 1), max(int(min_insert), 1)
+    return (capacity - 1) // episode_length + (capacity - 1) // min_insert + 3
 
 
-def side_capacity(capacity: int, episode_length: int) -> int:
-    """Side slots for ``s'`` that is not the next row's ``s``: more than the
-    time limits one ring of ``capacity`` rows can hold (at most one per
-    ``episode_length`` steps), plus ``SPARE_SLOTS`` for other breaks per ring."""
-    return capacity // max(int(episode_length), 1) + 2 + SPARE_SLOTS
-
-
-def init(capacity: int, obs_size: int, action_size: int, episode_length: int) -> BufferState:
+def init(capacity: int, obs_size: int, action_size: int, episode_length: int, *,
+         min_insert: int) -> BufferState:
+    """An empty buffer for inserts of at least ``min_insert`` rows (the
+    trainer inserts ``chunk_steps`` rows at a time)."""
     def zeros(*shape, dtype=jnp.float32):
         return jnp.zeros((capacity, *shape), dtype)
 
-    side = side_capacity(capacity, episode_length)
+    side = side_capacity(capacity, episode_length, min_insert)
     data = Stored(
         action=zeros(action_size),
         r_base=zeros(),
@@ -113,7 +123,7 @@ def init(capacity: int, obs_size: int, action_size: int, episode_length: int) ->
     zero = jnp.zeros((), jnp.int32)
     return BufferState(
         obs=jnp.zeros((capacity + side + 1, obs_size), jnp.float32),
-        data=data, position=zero, size=zero, side_position=zero,
+        data=data, position=zero, size=zero, side_position=zero, min_insert=int(min_insert),
     )
 
 
@@ -131,12 +141,15 @@ def insert(buffer: BufferState, rows: Transitions) -> BufferState:
     next row's ``s`` and the row did not terminate: at a time limit, or where
     the env restarted mid-episode (a host env found stale after a resume).
     ``rows.truncated`` is therefore not needed, and ``s'`` is exact for any
-    stream whose breaks fit the side ring (see ``side_capacity``).
+    stream of inserts of ``min_insert`` rows or more (see ``side_capacity``).
     """
     n = rows.obs.shape[0]
     capacity, side = buffer.capacity, buffer.side
     if n > capacity:
         raise ValueError(f"cannot insert {n} rows into a buffer of capacity {capacity}")
+    if n < buffer.min_insert:
+        raise ValueError(f"cannot insert {n} rows into a buffer made for inserts of at least "
+                         f"{buffer.min_insert} (its side ring is sized for that)")
     k = jnp.arange(n, dtype=jnp.int32)
     index = (buffer.position + k) % capacity
     terminated = rows.terminated > 0
@@ -171,7 +184,7 @@ def insert(buffer: BufferState, rows: Transitions) -> BufferState:
         terminated=terminated, next_row=next_row,
     )
     data = jax.tree.map(lambda store, x: store.at[index].set(x.astype(store.dtype)), data, new)
-    return BufferState(
+    return buffer.replace(
         obs=obs,
         data=data,
         position=(buffer.position + n) % capacity,

@@ -120,7 +120,7 @@ def init(cfg: TrainConfig, env: Env, hp: HParams, key: jax.Array) -> TrainState:
     return TrainState(
         agent=algo.init(k_agent, env.observation_size, env.action_size, cfg.agent, hp.agent),
         buffer=rb.init(cfg.buffer_capacity, env.observation_size, env.action_size,
-                       env.episode_length),
+                       env.episode_length, min_insert=cfg.chunk_steps),
         curriculum=curriculum.init(cfg.curriculum, hp.curriculum),
         env_state=env.reset(k_env),
         pool=jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool)),

@@ -41,7 +41,7 @@ def rows(start, n, obs_size=3, action_size=2):
 
 
 def test_insert_wraps_around_and_keeps_the_newest_rows():
-    buf = rb.init(10, 3, 2, EPISODE)
+    buf = rb.init(10, 3, 2, EPISODE, min_insert=1)
     buf = rb.insert(buf, rows(0, 7))
     assert int(buf.size) == 7 and int(buf.position) == 7
     buf = rb.insert(buf, rows(7, 6))  # rows 7..12; 10, 11, 12 overwrite 0, 1, 2
@@ -53,7 +53,7 @@ def test_insert_wraps_around_and_keeps_the_newest_rows():
 def test_insert_is_a_scatter_of_the_new_rows_only():
     # O(n), not O(capacity): the jaxpr has no op over the capacity axis other
     # than the scatter into it (no concatenate / roll / full copy).
-    buf = rb.init(1000, 3, 2, EPISODE)
+    buf = rb.init(1000, 3, 2, EPISODE, min_insert=1)
     jaxpr = jax.make_jaxpr(rb.insert)(buf, rows(0, 4))
     prims = {e.primitive.name for e in jaxpr.jaxpr.eqns}
     assert "scatter" in prims
@@ -62,7 +62,7 @@ def test_insert_is_a_scatter_of_the_new_rows_only():
 
 @pytest.mark.parametrize("w", [0.0, 0.25, 0.5, 0.9])
 def test_sampled_rows_form_r_w_with_the_current_w(w):
-    buf = rb.insert(rb.init(64, 3, 2, EPISODE), rows(0, 40))
+    buf = rb.insert(rb.init(64, 3, 2, EPISODE, min_insert=1), rows(0, 40))
     batch = rb.sample(buf, jax.random.PRNGKey(1), (3, 16), jnp.float32(w))
     chex.assert_shape(batch.obs, (3, 16, 3))
     chex.assert_shape(batch.reward, (3, 16))
@@ -84,7 +84,7 @@ def test_sampled_rows_form_r_w_with_the_current_w(w):
 
 
 def test_the_same_stored_rows_serve_both_phases():
-    buf = rb.insert(rb.init(64, 3, 2, EPISODE), rows(0, 40))
+    buf = rb.insert(rb.init(64, 3, 2, EPISODE, min_insert=1), rows(0, 40))
     key = jax.random.PRNGKey(3)
     b0 = rb.sample(buf, key, (8,), jnp.float32(0.0))
     b1 = rb.sample(buf, key, (8,), jnp.float32(0.5))
@@ -94,7 +94,7 @@ def test_the_same_stored_rows_serve_both_phases():
 
 
 def test_clear_empties_the_buffer():
-    buf = rb.clear(rb.insert(rb.init(16, 3, 2, EPISODE), rows(0, 12)))
+    buf = rb.clear(rb.insert(rb.init(16, 3, 2, EPISODE, min_insert=1), rows(0, 12)))
     assert int(buf.size) == 0 and int(buf.position) == 0
     buf = rb.insert(buf, rows(100, 2))
     batch = rb.sample(buf, jax.random.PRNGKey(0), (50,), jnp.float32(0.0))
@@ -103,7 +103,7 @@ def test_clear_empties_the_buffer():
 
 def test_insert_rejects_more_rows_than_capacity():
     with pytest.raises(ValueError, match="capacity 4"):
-        rb.insert(rb.init(4, 3, 2, EPISODE), rows(0, 5))
+        rb.insert(rb.init(4, 3, 2, EPISODE, min_insert=1), rows(0, 5))
 
 
 # --- Each observation once: a naive buffer is the oracle ---------------------
@@ -180,7 +180,7 @@ def test_each_observation_once_equals_the_naive_buffer(capacity, episode_length,
     # Chunks of sizes that do not divide the capacity (and 1 and capacity),
     # wrapping the ring ~9 times, with a clear() in the middle; 1-step
     # episodes make every row a truncation, 40 > capacity makes truncations rare;
-    # two mid-episode restarts, one at a chunk boundary, use the spare slots.
+    # two mid-episode restarts, one at a chunk boundary.
     obs_size, action_size, w = 5, 2, jnp.float32(0.3)
     rng = np.random.default_rng(episode_length)
     sizes = [13, 1, capacity, 7, 29 % capacity or 1] * 4
@@ -188,7 +188,8 @@ def test_each_observation_once_equals_the_naive_buffer(capacity, episode_length,
     data = trajectory(rng, sum(sizes), obs_size, action_size, episode_length, p_terminal,
                       restarts=(boundary, boundary + 4))
     assert data["terminated"].any() and data["truncated"].any()
-    buf, ref = rb.init(capacity, obs_size, action_size, episode_length), NaiveBuffer(capacity)
+    buf = rb.init(capacity, obs_size, action_size, episode_length, min_insert=1)
+    ref = NaiveBuffer(capacity)
     insert = jax.jit(rb.insert)
     start = 0
     for c, n in enumerate(sizes):
@@ -232,6 +233,52 @@ def test_each_observation_once_equals_the_naive_buffer(capacity, episode_length,
     np.testing.assert_array_equal(bits(td3_y(new)), bits(td3_y(old)))
 
 
+def _stress(capacity, episode_length, min_insert, side=None, inserts=40):
+    """The most breaks the contract allows: no terminations, a truncation every
+    ``episode_length`` steps and a restart between every two inserts of
+    ``min_insert`` rows; compared with the naive buffer after every insert.
+    Returns whether every s' matched (``side`` overrides the side ring's size)."""
+    obs_size, action_size, w = 3, 2, jnp.float32(0.5)
+    rng = np.random.default_rng(capacity + episode_length + min_insert)
+    boundaries = tuple(range(min_insert - 1, inserts * min_insert, min_insert))
+    data = trajectory(rng, inserts * min_insert, obs_size, action_size, episode_length,
+                      p_terminal=0.0, restarts=boundaries)
+    buf = rb.init(capacity, obs_size, action_size, episode_length, min_insert=min_insert)
+    if side is not None:
+        buf = buf.replace(obs=buf.obs[: capacity + side + 1])
+    ref, insert = NaiveBuffer(capacity), jax.jit(rb.insert)
+    for c in range(inserts):
+        chunk = {k: v[c * min_insert:(c + 1) * min_insert] for k, v in data.items()}
+        buf, _ = insert(buf, rb.Transitions(**chunk)), ref.insert(chunk)
+        every = np.arange(ref.size)
+        got, want = rb.gather(buf, every, w), ref.gather(every, w)
+        if not np.array_equal(np.asarray(got.next_obs), np.asarray(want.next_obs)):
+            return False
+        assert_batches_match(got, want)
+    return True
+
+
+@pytest.mark.parametrize("capacity, episode_length, min_insert",
+                         [(50, 3, 4), (30, 1, 5), (64, 7, 7), (40, 100, 3)])
+def test_the_side_ring_never_loses_a_live_next_obs(capacity, episode_length, min_insert):
+    # Wraps the ring several times with as many breaks as the contract allows.
+    assert _stress(capacity, episode_length, min_insert)
+
+
+def test_a_smaller_side_ring_would_lose_next_obs():
+    # The stress stream can fail: with 20 side slots instead of the bound's 31
+    # it loses s' (this stream needs 25; the bound counts a truncation and a
+    # restart on the same row twice).
+    assert rb.side_capacity(50, 3, 4) == 31
+    assert not _stress(50, 3, 4, side=20)
+
+
+def test_insert_rejects_fewer_rows_than_the_buffer_was_made_for():
+    buf = rb.init(16, 3, 2, EPISODE, min_insert=4)
+    with pytest.raises(ValueError, match="at least 4"):
+        rb.insert(buf, rows(0, 3))
+
+
 # --- Bytes per stored transition (issue 6) -----------------------------------
 
 
@@ -240,10 +287,10 @@ def naive_bytes_per_row(obs_size, action_size):
     return 4 * (2 * obs_size + action_size + 3 + 2)
 
 
-def bytes_per_row(capacity, obs_size, action_size, episode_length):
+def bytes_per_row(capacity, obs_size, action_size, episode_length, min_insert=1000):
     """s once, plus the side ring and the newest s'; a, rewards (float32),
     terminated (bool), next_row (int32); three int32 counters."""
-    side = capacity // episode_length + 2 + 8
+    side = (capacity - 1) // episode_length + (capacity - 1) // min_insert + 3
     obs = (capacity + side + 1) * obs_size * 4
     return (obs + capacity * (4 * action_size + 4 * 3 + 1 + 4) + 3 * 4) / capacity
 
@@ -251,14 +298,16 @@ def bytes_per_row(capacity, obs_size, action_size, episode_length):
 @pytest.mark.parametrize("obs_size, action_size, episode_length", [(178, 2, 300), (24, 6, 1000)])
 def test_bytes_per_row(obs_size, action_size, episode_length):
     capacity = 1_000_000
-    shape = jax.eval_shape(lambda: rb.init(capacity, obs_size, action_size, episode_length))
+    shape = jax.eval_shape(lambda: rb.init(capacity, obs_size, action_size, episode_length,
+                                           min_insert=1000))
     got = rb.bytes_per_row(shape)
     assert got == bytes_per_row(capacity, obs_size, action_size, episode_length)
     if obs_size == 178:  # mobile-robot: about half the naive row (obs dominates)
         assert got <= 0.51 * naive_bytes_per_row(obs_size, action_size)
     # The helper gives the same figure on a real buffer.
-    small = rb.init(100, obs_size, action_size, episode_length)
-    assert rb.bytes_per_row(small) == bytes_per_row(100, obs_size, action_size, episode_length)
+    small = rb.init(100, obs_size, action_size, episode_length, min_insert=10)
+    assert rb.bytes_per_row(small) == bytes_per_row(100, obs_size, action_size, episode_length,
+                                                    min_insert=10)
 
 
 def test_64_mobile_robot_runs_of_1m_rows_fit_one_80gb_card():
@@ -267,7 +316,7 @@ def test_64_mobile_robot_runs_of_1m_rows_fit_one_80gb_card():
     assert (env.observation_size, env.action_size) == (178, 2)
     capacity, runs, card = 1_000_000, 64, 78 * 2**30  # an H100 "80 GB" shows ~78 GiB
     shape = jax.eval_shape(lambda: rb.init(capacity, env.observation_size, env.action_size,
-                                           env.episode_length))
+                                           env.episode_length, min_insert=1000))
     total = runs * capacity * rb.bytes_per_row(shape)
     assert math.isclose(total, runs * sum(x.size * x.dtype.itemsize
                                           for x in jax.tree.leaves(shape)))
@@ -300,7 +349,7 @@ def test_the_trainers_rollouts_meet_the_insert_contract():
     cfg, env = exp.train, RandomWalk()
     hp = jax.tree.map(lambda x: x[0], exp.hparams)
     ts = trainer.init(cfg, env, hp, jax.random.PRNGKey(0))
-    assert ts.buffer.side == 40 // 5 + 2 + rb.SPARE_SLOTS
+    assert ts.buffer.side == rb.side_capacity(40, 5, 17) == 39 // 5 + 39 // 17 + 3
 
     @jax.jit
     def chunk(ts, key):

@@ -35,5 +35,5 @@ def test_64_mobile_robot_runs_fit_one_80gb_card():
     """64 runs x 1M rows of 178-dim observations (the issue's figure)."""
     env = envs.make("mobile-robot")
     shape = jax.eval_shape(lambda: rb.init(1_000_000, env.observation_size, env.action_size,
-                                           env.episode_length))
+                                           env.episode_length, min_insert=1000))
     assert 64 * rb.bytes_per_row(shape) * 1_000_000 < 0.65 * 80e9
