@@ -23,11 +23,11 @@ from rcjax.trainer import Runner
 
 
 def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: int,
-            chunks_per_call: int) -> dict:
+            chunks_per_call: int, physics: str = "faithful") -> dict:
     exp = resolve(flat_defaults(env=env_name, algo=algo, seeds=runs, prefill_steps=1000,
-                                buffer_capacity=buffer_capacity,
+                                buffer_capacity=buffer_capacity, physics=physics,
                                 total_steps=1000 * (1 + chunks_per_call * (chunks + 1))))
-    env = envs.make(env_name)
+    env = envs.make(env_name, **exp.env_kwargs)
     runner = Runner(exp.train, env, chunks_per_call=chunks_per_call)
     t = time.perf_counter()
     ts = runner.init(exp.hparams, exp.keys())
@@ -47,7 +47,8 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     elapsed = time.perf_counter() - t
     steps = runs * exp.train.chunk_steps * chunks_per_call * chunks
     return {
-        "env": env_name, "algo": algo, "runs": runs, "batch_size": exp.train.batch_size,
+        "env": env_name, "physics": exp.env_kwargs.get("physics"), "algo": algo, "runs": runs,
+        "batch_size": exp.train.batch_size,
         "chunk_steps": exp.train.chunk_steps, "chunks_per_call": chunks_per_call,
         "timed_chunks": chunks * chunks_per_call, "buffer_capacity": buffer_capacity,
         "init_prefill_s": round(init_s, 2), "first_train_call_s": round(compile_s, 2),
@@ -75,6 +76,7 @@ def main() -> None:
     p.add_argument("--chunks", type=int, default=3, help="timed calls after the warm-up")
     p.add_argument("--chunks-per-call", type=int, default=1)
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
+    p.add_argument("--physics", default="faithful", help="DM Control solver: faithful | fast")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]
@@ -82,7 +84,7 @@ def main() -> None:
     for env_name in args.env:
         for n in args.runs:
             r = measure(env_name, n, args.algo, args.chunks, args.buffer_capacity,
-                        args.chunks_per_call)
+                        args.chunks_per_call, args.physics)
             r["device"] = getattr(device, "device_kind", device.platform)
             r["jax"] = jax.__version__
             results.append(r)

@@ -1,6 +1,7 @@
 """Env steps/s of each environment at several batch sizes (random actions).
 
     python -m experiments.bench_envs --env walker-run pendulum-swingup --batch 1 32 256 4096
+    python -m experiments.bench_envs --physics faithful fast      # both solver settings
 
 The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. All
 (env, batch) programs are compiled first, ahead of time and in parallel
@@ -18,11 +19,15 @@ from concurrent.futures import ThreadPoolExecutor
 import jax
 
 import envs
+from envs.dmc.base import PHYSICS
 
 
-def build(name: str, batch: int, steps: int):
-    """Compiled rollout of ``steps`` vmapped random-action steps, and its inputs."""
-    env = envs.make(name)
+def build(name: str, batch: int, steps: int, physics: str | None = None):
+    """Compiled rollout of ``steps`` vmapped random-action steps, and its inputs.
+
+    ``physics`` (DM Control tasks only): ``faithful`` or ``fast``
+    (``envs.dmc.base.PHYSICS``); ``None`` is the env's default."""
+    env = envs.make(name) if physics is None else envs.make(name, physics=physics)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     state = jax.jit(jax.vmap(env.reset))(keys)
 
@@ -38,42 +43,51 @@ def build(name: str, batch: int, steps: int):
     return compiled, state, time.perf_counter() - t
 
 
-def measure(name: str, batch: int, steps: int, built=None) -> dict:
-    compiled, state, compile_s = built if built is not None else build(name, batch, steps)
+def measure(name: str, batch: int, steps: int, built=None, physics: str | None = None) -> dict:
+    compiled, state, compile_s = (built if built is not None
+                                  else build(name, batch, steps, physics))
     state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))  # warm-up
     t = time.perf_counter()
     state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(2)))
     elapsed = time.perf_counter() - t
-    return {"env": name, "batch": batch, "steps": steps, "compile_s": round(compile_s, 2),
-            "env_steps_per_s": round(batch * steps / elapsed, 1)}
+    r = {"env": name, "batch": batch, "steps": steps, "compile_s": round(compile_s, 2),
+         "env_steps_per_s": round(batch * steps / elapsed, 1)}
+    if physics is not None:
+        r["physics"] = physics
+    return r
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--env", nargs="+", default=envs.names())
+    # ManiSkill3 steps on the host (experiments.bench_maniskill times it).
+    p.add_argument("--env", nargs="+",
+                   default=[n for n in envs.names() if envs.family(n) != "maniskill"])
     p.add_argument("--batch", type=int, nargs="+", default=[1, 32, 256, 4096])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--compile-threads", type=int, default=8)
+    p.add_argument("--physics", nargs="+", default=None, choices=list(PHYSICS),
+                   help="solver settings of the DM Control tasks (default: the env's own)")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]
-    cases = [(name, b) for name in args.env for b in args.batch]
+    cases = [(name, b, ph) for name in args.env for b in args.batch
+             for ph in (args.physics if args.physics and envs.family(name) == "dmc" else [None])]
     t = time.perf_counter()
     with ThreadPoolExecutor(args.compile_threads) as pool:
-        built = list(pool.map(lambda c: build(c[0], c[1], args.steps), cases))
+        built = list(pool.map(lambda c: build(c[0], c[1], args.steps, c[2]), cases))
     print(f"compiled {len(cases)} programs in {time.perf_counter() - t:.1f} s", flush=True)
     results = []
-    for (name, b), bt in zip(cases, built):
-        r = measure(name, b, args.steps, bt)
+    for (name, b, ph), bt in zip(cases, built):
+        r = measure(name, b, args.steps, bt, ph)
         r["device"] = getattr(device, "device_kind", device.platform)
         results.append(r)
         print(json.dumps(r), flush=True)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(results, f, indent=1)
-    print(f"\n{'env':<20}{'batch':>7}{'compile s':>10}{'env-steps/s':>14}  device")
+    print(f"\n{'env':<20}{'physics':<10}{'batch':>7}{'compile s':>10}{'env-steps/s':>14}  device")
     for r in results:
-        print(f"{r['env']:<20}{r['batch']:>7}{r['compile_s']:>10.1f}"
+        print(f"{r['env']:<20}{r.get('physics') or '-':<10}{r['batch']:>7}{r['compile_s']:>10.1f}"
               f"{r['env_steps_per_s']:>14.0f}  {r['device']}")
 
 

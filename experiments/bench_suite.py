@@ -18,6 +18,7 @@ import json
 
 import jax
 
+import envs
 from experiments import bench_agent_steps, bench_floor
 
 
@@ -31,6 +32,8 @@ def main() -> None:
                    help="Brax env steps after its 1000-step prefill (first epoch = compile)")
     p.add_argument("--no-brax", action="store_true")
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
+    p.add_argument("--physics", default="faithful",
+                   help="DM Control solver settings, for rcjax and Brax alike: faithful | fast")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]
@@ -50,11 +53,14 @@ def main() -> None:
         record({"kind": "floor", **bench_floor.floor(env_name, args.algo, rate)})
         for n in args.runs:
             record({"kind": "rcjax", **bench_agent_steps.measure(
-                env_name, n, args.algo, args.chunks, args.buffer_capacity, 1)})
+                env_name, n, args.algo, args.chunks, args.buffer_capacity, 1, args.physics)})
         if not args.no_brax:
             from experiments.bench_brax_sac import measure_brax
 
-            r = measure_brax(env_name, args.brax_steps)
+            dmc = envs.family(env_name) == "dmc"
+            r = measure_brax(env_name, args.brax_steps,
+                             env_overrides={"physics": args.physics} if dmc else None)
+            r["physics"] = args.physics if dmc else None
             r.pop("deviations", None)
             record({"kind": "brax", **r})
     print_table(results)

@@ -48,6 +48,7 @@ CHOICES = {
     "curriculum": ("rc", "none"),
     "switch": ("fixed", "actor_fit", "base_reward", "convergence"),
     "anneal": ("step", "linear", "cosine"),
+    "physics": ("faithful", "fast"),  # envs.dmc.base.PHYSICS
 }
 
 # Leaf hyper-parameters: one value or a list (a sweep axis, vmapped).
@@ -62,7 +63,7 @@ STATIC_KEYS = [
     "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity", "chunk_steps",
     "replay_ratio", "prefill_steps", "reset_pool", "reset_buffer", "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
-    "chunks_per_call", "tensorboard", "progress", "devices",
+    "chunks_per_call", "tensorboard", "progress", "devices", "physics",
 ]
 KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
 
@@ -139,6 +140,14 @@ def resolve(flat: dict) -> Experiment:
     _one_of("curriculum", s["curriculum"])
     _one_of("switch", s["switch"])
     _one_of("anneal", s["anneal"])
+    physics = _one_of("physics", s["physics"])
+    if envs.family(env_name) == "dmc":
+        env_kwargs = {"physics": physics}
+    elif physics != "faithful":
+        raise ConfigError(f"physics={physics!r} applies to the DM Control tasks only "
+                          f"(env={env_name!r} has no solver settings to choose)")
+    else:
+        env_kwargs = {}
     for key in LEAVES:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")
@@ -157,7 +166,7 @@ def resolve(flat: dict) -> Experiment:
         if not 0.0 <= v <= 1.0:
             raise ConfigError(f"tau={v} is outside [0, 1]")
 
-    env = envs.make(env_name)
+    env = envs.make(env_name, **env_kwargs)
     chunk_steps = _int("chunk_steps", s["chunk_steps"], 1)
     total_steps = _int("total_steps", s["total_steps"], 1)
     if total_steps % chunk_steps:
@@ -223,7 +232,7 @@ def resolve(flat: dict) -> Experiment:
     if s["resume"] is not None:
         s["run_dir"] = s["resume"]
     return Experiment(
-        env_name=env_name, env_kwargs={}, train=train, hparams=hparams, runs=tuple(runs),
+        env_name=env_name, env_kwargs=env_kwargs, train=train, hparams=hparams, runs=tuple(runs),
         seeds=np.asarray(seeds), total_steps=total_steps, settings=s,
     )
 

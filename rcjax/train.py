@@ -180,6 +180,8 @@ def _resume_settings(settings: dict, overridden: list[str]) -> dict:
     with open(path) as f:
         saved = yaml.safe_load(f)
     saved.update({k: settings[k] for k in overridden if k in RESUMABLE})
+    # Keys added to rcjax after the run was written take their defaults.
+    saved.update({k: v for k, v in settings.items() if k not in saved})
     saved["resume"] = run_dir
     return saved
 

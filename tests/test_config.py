@@ -53,6 +53,13 @@ def test_seeds_and_lists_expand_into_vmapped_runs():
     assert (keys[0] == keys[3]).all() and not (keys[0] == keys[4]).all()
 
 
+def test_physics_reaches_the_dm_control_env_only():
+    assert resolve(flat_defaults(env="walker-run")).env_kwargs == {"physics": "faithful"}
+    assert resolve(flat_defaults(env="walker-run", physics="fast")).env_kwargs == {
+        "physics": "fast"}
+    assert resolve(flat_defaults(env="mobile-robot")).env_kwargs == {}
+
+
 def test_the_config_is_not_mutated():
     flat = flat_defaults(env="walker-run")
     before = dict(flat)
@@ -74,6 +81,9 @@ def test_the_config_is_not_mutated():
     (dict(total_steps=1500), "total_steps=1500 must be a multiple of chunk_steps=1000"),
     (dict(prefill_steps=500), "prefill_steps=500 must be a multiple of chunk_steps=1000"),
     (dict(bogus=1), "unknown key 'bogus'; allowed keys: "),
+    (dict(physics="quick"), "physics='quick' is not allowed; choose one of: faithful, fast"),
+    (dict(env="mobile-robot", physics="fast"),
+     "physics='fast' applies to the DM Control tasks only"),
 ])
 def test_bad_input_fails_with_one_line_naming_what_is_allowed(overrides, message):
     with pytest.raises(ConfigError) as e:

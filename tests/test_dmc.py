@@ -673,3 +673,42 @@ def test_fish_collision_removal_changes_nothing():
         b = _mj_episode(edited, q0, actions, 10)
         np.testing.assert_array_equal(a, b)
         assert a[:, -1].max() == 0  # ncon
+
+
+# ------------------------------------------------- physics=fast (issue 3)
+
+# The tasks whose constraint solver runs (joint limits or contacts: nefc > 0
+# under random actions); for the others (pendulum, reacher, fish) MJX skips
+# the solver and the setting changes nothing.
+SOLVER_TASKS = ["walker-run", "cheetah-run", "finger-spin", "ball_in_cup-catch"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SOLVER_TASKS)
+def test_fast_physics_tracks_dm_control(name):
+    """``physics=fast`` caps only the line search, and its rollouts from
+    dm_control's resets stay within the faithful port's dynamics bound."""
+    spec = TASKS[name]
+    faithful, fast = envs.make(name), envs.make(name, physics="fast")
+    assert fast.mj_model.opt.ls_iterations < faithful.mj_model.opt.ls_iterations
+    assert fast.mj_model.opt.iterations == faithful.mj_model.opt.iterations
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (spec.steps, B, fast.action_size))
+    dms = [suite.load(spec.domain, spec.task, task_kwargs={"random": s}) for s in range(B)]
+    start = _stack([(dm.reset(), fast.state_from_physics(dm.physics))[1] for dm in dms])
+    want = np.asarray([[(dm.step(actions[t, i]), dm.physics.data.qpos.copy())[1]
+                        for t in range(spec.steps)] for i, dm in enumerate(dms)])
+
+    def rollout(s, a):
+        return jax.lax.scan(lambda s, a: (jax.vmap(fast.step)(s, a),) * 2, s, a)[1]
+
+    got = jax.jit(rollout).lower(start, actions.astype(np.float32)).compile(FAST_COMPILE)(
+        start, jnp.asarray(actions, jnp.float32))
+    err = np.abs(np.swapaxes(np.asarray(got.data.physics.qpos), 0, 1) - want).max()
+    assert err <= spec.qpos, err
+
+
+def test_physics_setting_is_checked():
+    with pytest.raises(ValueError, match="physics='quick' is not allowed; choose one of: "
+                                         "faithful, fast"):
+        envs.make("walker-run", physics="quick")

@@ -26,7 +26,9 @@ What the base class does, as ``dm_control.rl.control.Environment`` does:
 * The model comes from ``dm_control.suite.<domain>.get_model_and_assets()``
   (no copied XML), compiled to ``mujoco.MjModel``; :meth:`DMCEnv.edit_model`
   may change the compiled model before ``mjx.put_model`` (default
-  implementation ``impl="jax"``; solver settings untouched).
+  implementation ``impl="jax"``). Solver settings are dm_control's
+  (``physics="faithful"``, the default) or capped (``physics="fast"``, see
+  :data:`PHYSICS`).
 * ``control_timestep`` (dm_control's ``_CONTROL_TIMESTEP``, or ``None`` when
   the task uses the default of one physics step per control step) gives
   ``n_sub_steps``; ``time_limit`` gives ``episode_length`` (1000 for every
@@ -74,7 +76,20 @@ from mujoco import mjx
 
 from envs import core
 
-__all__ = ["DMCData", "DMCEnv", "tolerance", "step1"]
+__all__ = ["DMCData", "DMCEnv", "PHYSICS", "tolerance", "step1"]
+
+# Solver settings (``physics=``), caps on dm_control's values. "faithful" keeps
+# dm_control's XML (Newton, 100-200 iterations, 50 line-search iterations,
+# tolerances 1e-8 / 0.01). In float32 MJX's line search rarely meets its
+# tolerance, so it runs all 50 of its iterations in every Newton iteration;
+# "fast" caps the line search only (Newton still stops at its tolerance). Its
+# effect on speed, dynamics and returns is measured in docs/dmc.md
+# (experiments/compare_physics.py): capping Newton's iterations to 4 instead
+# changes walker's trajectories, the line search at 6 does not.
+PHYSICS = {
+    "faithful": {},
+    "fast": {"ls_iterations": 6},
+}
 
 
 # --------------------------------------------------------------------------
@@ -222,11 +237,17 @@ class DMCEnv:
     # initialize_episode returns them (float32).
     task_param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
 
-    def __init__(self) -> None:
+    def __init__(self, physics: str = "faithful") -> None:
         self.name = f"{self.domain}-{self.task.replace('_', '-')}"  # turn_easy: turn-easy
+        if physics not in PHYSICS:
+            raise ValueError(f"physics={physics!r} is not allowed; choose one of: "
+                             f"{', '.join(PHYSICS)}")
+        self.physics = physics
         module = importlib.import_module(f"dm_control.suite.{self.domain}")
         xml, assets = module.get_model_and_assets()
         mj_model = self.edit_model(mujoco.MjModel.from_xml_string(xml, assets))
+        for field, cap in PHYSICS[physics].items():
+            setattr(mj_model.opt, field, min(int(getattr(mj_model.opt, field)), cap))
         self.mj_model = mj_model
         self.model = mjx.put_model(mj_model, impl="jax")
         self._model_no_actuation = _without_actuation(self.model)

@@ -13,6 +13,7 @@ w_target: null             # target weight of r_aux, in [0, 1); list = sweep
 seeds: 1                   # how many seeds (vmapped)
 seed: 0                    # first seed
 total_steps: null          # env steps per run
+physics: faithful          # DM Control solver: faithful (dm_control's) | fast (line search capped; docs/dmc.md)
 
 # Switch criteria (SPEC section 1)
 t_fixed: 500000
