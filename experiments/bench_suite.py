@@ -49,20 +49,23 @@ def main() -> None:
             with open(args.out, "a") as f:
                 f.write(json.dumps(r) + "\n")
 
+    def brax(env_name):
+        from experiments.bench_brax_sac import measure_brax
+
+        dmc = envs.family(env_name) == "dmc"
+        r = measure_brax(env_name, args.brax_steps,
+                         env_overrides={"physics": args.physics} if dmc else None)
+        r["physics"] = args.physics if dmc else None
+        r.pop("deviations", None)
+        record({"kind": "brax", **r})
+
     for env_name in args.env:
         record({"kind": "floor", **bench_floor.floor(env_name, args.algo, rate)})
-        for n in args.runs:
+        for i, n in enumerate(args.runs):
             record({"kind": "rcjax", **bench_agent_steps.measure(
                 env_name, n, args.algo, args.chunks, args.buffer_capacity, 1, args.physics)})
-        if not args.no_brax:
-            from experiments.bench_brax_sac import measure_brax
-
-            dmc = envs.family(env_name) == "dmc"
-            r = measure_brax(env_name, args.brax_steps,
-                             env_overrides={"physics": args.physics} if dmc else None)
-            r["physics"] = args.physics if dmc else None
-            r.pop("deviations", None)
-            record({"kind": "brax", **r})
+            if i == 0 and not args.no_brax:  # the single-run pair first: a cut run keeps it
+                brax(env_name)
     print_table(results)
 
 
