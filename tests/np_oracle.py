@@ -1,5 +1,5 @@
 """Numpy (float64) forward passes of the flax networks: the oracle the SAC and
-TD3 loss tests compute their hand-made targets with."""
+TD3 loss tests compute their hand-made targets with, and their shared helpers."""
 
 import jax
 import numpy as np
@@ -21,3 +21,20 @@ def np_twin(params, obs, act):
     p = params["params"]["VmapMLP_0"]
     x = np.concatenate([obs, act], -1)
     return np.stack([np_mlp(jax.tree.map(lambda a, i=i: a[i], p), x)[..., 0] for i in range(2)], -1)
+
+
+def np_huber(x):
+    """``optax.huber_loss`` with ``delta = 1`` (Smooth-L1)."""
+    return np.where(np.abs(x) <= 1.0, 0.5 * x**2, np.abs(x) - 0.5)
+
+
+def np64(x):
+    return np.asarray(x, np.float64)
+
+
+def perturb(params, key, scale=0.5):
+    """``params`` plus Gaussian noise: networks away from their initialisation."""
+    leaves, tree = jax.tree.flatten(params)
+    keys = jax.random.split(key, len(leaves))
+    noisy = [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)]
+    return jax.tree.unflatten(tree, noisy)

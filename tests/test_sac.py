@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-from np_oracle import np_mlp, np_twin
+from np_oracle import np64, np_huber, np_mlp, np_twin, perturb
 
 from rcjax import sac
 from rcjax.types import Batch
@@ -35,22 +35,7 @@ def np_sample(params, obs, key):
     return np.tanh(u), np.sum(gauss - np.log(1.0 - np.tanh(u) ** 2), -1)
 
 
-def np_huber(x):
-    return np.where(np.abs(x) <= 1.0, 0.5 * x**2, np.abs(x) - 0.5)
-
-
-def np64(x):
-    return np.asarray(x, np.float64)
-
-
 # ------------------------------------------------------------------- fixtures
-def perturb(params, key, scale=0.5):
-    leaves, tree = jax.tree.flatten(params)
-    keys = jax.random.split(key, len(leaves))
-    noisy = [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)]
-    return jax.tree.unflatten(tree, noisy)
-
-
 def make_state(hp=None, seed=0):
     hp = sac.SACParams() if hp is None else hp
     k0, k1, k2, k3 = jax.random.split(jax.random.key(seed), 4)

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-from np_oracle import np_mlp, np_twin
+from np_oracle import np64, np_huber, np_mlp, np_twin, perturb
 
 from rcjax import td3
 from rcjax.types import Batch
@@ -19,21 +19,6 @@ update = jax.jit(td3.update, static_argnums=3)  # one compile serves every test
 # ---------------------------------------------------------------- numpy oracle
 def np_actor(params, obs):
     return np.tanh(np_mlp(params["params"]["MLP_0"], obs))
-
-
-def np_huber(x):
-    return np.where(np.abs(x) <= 1.0, 0.5 * x**2, np.abs(x) - 0.5)
-
-
-def np64(x):
-    return np.asarray(x, np.float64)
-
-
-def perturb(params, key, scale=0.5):
-    leaves, tree = jax.tree.flatten(params)
-    keys = jax.random.split(key, len(leaves))
-    noisy = [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys, strict=True)]
-    return jax.tree.unflatten(tree, noisy)
 
 
 def make_state(hp=None, seed=0, cfg=CFG):
