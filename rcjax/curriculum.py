@@ -299,13 +299,17 @@ def check_switch(cfg, params, state, *, step, r_base_mean, actor_fit_loss):
     return new_streak >= m, new_streak
 
 
-def update(cfg, params, state, *, step, r_base_mean, actor_fit_loss) -> CurriculumState:
+def update(cfg, params, state, *, step, r_base_mean, actor_fit_loss,
+           can_switch: bool = True) -> CurriculumState:
     """Record one chunk and advance the curriculum (Algorithm 1, lines 10-19).
 
     Call once per chunk after its env and gradient steps, with ``step`` = env steps so far,
     ``r_base_mean`` = the chunk's mean ``r_base`` and ``actor_fit_loss`` = its mean actor loss
     without entropy. In phase 0 (mode "rc") a firing switch sets ``phase = 1`` and
     ``t_switch = step``; phase 1 is never left. ``w`` is then :func:`weight` at ``step``.
+    ``can_switch=False`` (the random prefill, before any learning) records the chunk
+    but never switches: a random policy's ``r_base`` above ``gamma_rbase``, or
+    ``t_fixed`` within the prefill, must not end phase 0 before it began.
     """
     step = jnp.asarray(step, jnp.int32)
     recorded = state.replace(history=_push(state.history, r_base_mean), count=state.count + 1)
@@ -314,6 +318,8 @@ def update(cfg, params, state, *, step, r_base_mean, actor_fit_loss) -> Curricul
     fires, streak = check_switch(
         cfg, params, state, step=step, r_base_mean=r_base_mean, actor_fit_loss=actor_fit_loss
     )
+    if not can_switch:
+        fires, streak = jnp.zeros((), bool), jnp.zeros((), jnp.int32)
     phase0 = state.phase == 0
     now = phase0 & fires
     new = recorded.replace(

@@ -164,7 +164,9 @@ def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, rando
                 episode.r_outcome + (1 - w_target) * episode.r_base + w_target * episode.r_aux,
                 0.0,
             ),
-            "success": jnp.where(done, nxt.info.get("success", 0.0), 0.0).astype(jnp.float32),
+            # NaN where the env defines no success (DM Control): not a 0 % rate.
+            "success": jnp.where(done, nxt.info.get("success", jnp.nan), 0.0).astype(
+                jnp.float32),
         }
         # Auto-reset from the pool drawn at the chunk start (SPEC section 3): a
         # fresh start per episode without computing a reset on every step.
@@ -197,7 +199,12 @@ def _learn(cfg: TrainConfig, hp: HParams, agent, buffer: rb.BufferState, w, key)
     return agent, jax.tree.map(jnp.mean, metrics)
 
 
-def _chunk_metrics(hp, cur: curriculum.CurriculumState, step, per_step, ended, learn):
+def _chunk_metrics(hp, used: curriculum.CurriculumState, new: curriculum.CurriculumState,
+                   step, per_step, ended, learn):
+    """The chunk's row of metrics.csv. ``w`` and ``phase`` are those this chunk
+    ran with (``used``: its updates sampled ``r_w`` at that ``w``); ``t_switch``
+    is after its check, so the chunk at whose end the switch fired shows phase
+    0 and ``t_switch`` = its step, and the next chunk phase 1."""
     w_t = hp.curriculum.w_target
     episodes = ended["episodes"].sum()
 
@@ -207,9 +214,9 @@ def _chunk_metrics(hp, cur: curriculum.CurriculumState, step, per_step, ended, l
     r_w_target = per_step["r_outcome"] + (1 - w_t) * per_step["r_base"] + w_t * per_step["r_aux"]
     return {
         "step": step,
-        "w": cur.w,
-        "phase": cur.phase,
-        "t_switch": cur.t_switch,
+        "w": used.w,
+        "phase": used.phase,
+        "t_switch": new.t_switch,
         "r_base": per_step["r_base"].mean(),
         "r_aux": per_step["r_aux"].mean(),
         "r_w_target": r_w_target.mean(),
@@ -253,7 +260,7 @@ def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: b
 
     new_cur = curriculum.update(
         cfg.curriculum, hp.curriculum, cur, step=step, r_base_mean=r_base_mean,
-        actor_fit_loss=actor_fit,
+        actor_fit_loss=actor_fit, can_switch=not prefill,
     )
     switched = new_cur.phase > cur.phase
     if cfg.reset_buffer:
@@ -268,7 +275,7 @@ def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: b
         agent=agent, buffer=buffer, curriculum=new_cur, env_state=env_state,
         episode=episode, step=step, key=key,
     )
-    return ts, _chunk_metrics(hp, new_cur, step, per_step, ended, learn)
+    return ts, _chunk_metrics(hp, cur, new_cur, step, per_step, ended, learn)
 
 
 def default_reset_pool(chunk_steps: int, episode_length: int) -> int:

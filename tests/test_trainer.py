@@ -190,10 +190,29 @@ def test_fixed_switch_then_linear_anneal_to_w_target():
     exp = tiny(switch="fixed", t_fixed=300, anneal="linear", anneal_steps=200, w_target=0.5,
                total_steps=800)
     _, m = run(exp)
-    # Chunk ends at steps 100..800; the switch fires at the chunk ending at 300.
-    np.testing.assert_array_equal(m["phase"][:, 0], [0, 0, 1, 1, 1, 1, 1, 1])
+    # Chunk ends at steps 100..800; the switch fires at the end of the chunk
+    # ending at 300. Each row shows the phase and w that chunk ran with: w(t)
+    # is set at the end of the chunk before (w(400) = 0.25 trains chunk 500).
+    np.testing.assert_array_equal(m["phase"][:, 0], [0, 0, 0, 1, 1, 1, 1, 1])
     np.testing.assert_array_equal(m["t_switch"][:, 0], [-1, -1, 300, 300, 300, 300, 300, 300])
-    np.testing.assert_allclose(m["w"][:, 0], [0, 0, 0, 0.25, 0.5, 0.5, 0.5, 0.5], atol=1e-6)
+    np.testing.assert_allclose(m["w"][:, 0], [0, 0, 0, 0, 0.25, 0.5, 0.5, 0.5], atol=1e-6)
+
+
+@pytest.mark.parametrize("switch", [dict(switch="fixed", t_fixed=100),
+                                    dict(switch="base_reward", gamma_rbase=-100.0)],
+                         ids=["fixed", "base_reward"])
+def test_no_switch_during_the_random_prefill(switch):
+    # Both criteria hold from the first chunk on; the prefill (chunks ending at
+    # 100 and 200) only records, so the switch fires at the first learning chunk.
+    _, m = run(tiny(**switch, anneal="step", total_steps=400))
+    np.testing.assert_array_equal(m["t_switch"][:, 0], [-1, -1, 300, 300])
+    np.testing.assert_array_equal(m["phase"][:, 0], [0, 0, 0, 1])
+    np.testing.assert_allclose(m["w"][:, 0], [0, 0, 0, 0.5])
+
+
+def test_success_rate_is_nan_where_the_env_has_no_success():
+    _, m = run(tiny(total_steps=300))  # probe-action: no "success" in info
+    assert (m["episodes"] > 0).all() and np.isnan(m["success_rate"]).all()
 
 
 def test_prefill_is_random_and_sets_the_baseline():
