@@ -34,8 +34,10 @@ FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
                          w_target=0.5, expl_noise_start=0.9, expl_noise_end=0.1,
                          expl_noise_steps=250_000,
                          # Early episodes end in collisions every few dozen steps;
-                         # a reset (map + planner) costs ~70 steps, so 16 per chunk.
-                         reset_pool=16),
+                         # a reset (map + planner) costs ~70 env steps, a few % of
+                         # a chunk's updates: 64 fresh starts per chunk, so that
+                         # starts repeat only when episodes average < 16 steps.
+                         reset_pool=64),
     "maniskill": dict(batch_size=1024, tau=0.99, replay_ratio=0.5, total_steps=2_000_000,
                       w_target=0.25, expl_noise_start=0.1, expl_noise_end=0.1,
                       expl_noise_steps=0),
@@ -49,7 +51,15 @@ CHOICES = {
     "switch": ("fixed", "actor_fit", "base_reward", "convergence"),
     "anneal": ("step", "linear", "cosine"),
     "physics": ("faithful", "fast"),  # envs.dmc.base.PHYSICS
+    "reward_formulation": ("outcome_outside", "outcome_in_base"),  # envs.mobile_robot.rewards
 }
+
+# Options of one env family, passed to envs.make: key -> (family, default).
+ENV_OPTIONS = {
+    "physics": ("dmc", "faithful"),
+    "reward_formulation": ("mobile_robot", "outcome_outside"),
+}
+FAMILY_NAMES = {"dmc": "DM Control tasks", "mobile_robot": "mobile-robot env"}
 
 # Leaf hyper-parameters: one value or a list (a sweep axis, vmapped).
 AGENT_LEAVES = {"sac": [f.name for f in dataclasses.fields(sac.SACParams)],
@@ -63,7 +73,7 @@ STATIC_KEYS = [
     "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity", "chunk_steps",
     "replay_ratio", "prefill_steps", "reset_pool", "reset_buffer", "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
-    "chunks_per_call", "tensorboard", "progress", "devices", "physics",
+    "chunks_per_call", "tensorboard", "progress", "devices", *ENV_OPTIONS,
 ]
 KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
 
@@ -140,14 +150,14 @@ def resolve(flat: dict) -> Experiment:
     _one_of("curriculum", s["curriculum"])
     _one_of("switch", s["switch"])
     _one_of("anneal", s["anneal"])
-    physics = _one_of("physics", s["physics"])
-    if envs.family(env_name) == "dmc":
-        env_kwargs = {"physics": physics}
-    elif physics != "faithful":
-        raise ConfigError(f"physics={physics!r} applies to the DM Control tasks only "
-                          f"(env={env_name!r} has no solver settings to choose)")
-    else:
-        env_kwargs = {}
+    env_kwargs = {}
+    for key, (family, default) in ENV_OPTIONS.items():
+        value = _one_of(key, s[key])
+        if envs.family(env_name) == family:
+            env_kwargs[key] = value
+        elif value != default:
+            raise ConfigError(f"{key}={value!r} applies to the {FAMILY_NAMES[family]} only "
+                              f"(env={env_name!r} does not take it)")
     for key in LEAVES:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import envs
 from rcjax.config import ConfigError, resolve
 from rcjax.defaults import flat_defaults
 
@@ -57,7 +58,15 @@ def test_physics_reaches_the_dm_control_env_only():
     assert resolve(flat_defaults(env="walker-run")).env_kwargs == {"physics": "faithful"}
     assert resolve(flat_defaults(env="walker-run", physics="fast")).env_kwargs == {
         "physics": "fast"}
-    assert resolve(flat_defaults(env="mobile-robot")).env_kwargs == {}
+    assert resolve(flat_defaults(env="mobile-robot")).env_kwargs == {
+        "reward_formulation": "outcome_outside"}
+
+
+def test_the_mobile_robot_reward_ablation_is_a_config_key():
+    exp = resolve(flat_defaults(env="mobile-robot", reward_formulation="outcome_in_base"))
+    env = envs.make(exp.env_name, **exp.env_kwargs)
+    assert env.reward_formulation == "outcome_in_base"
+    assert exp.train.reset_pool == 64
 
 
 def test_the_config_is_not_mutated():
@@ -84,6 +93,10 @@ def test_the_config_is_not_mutated():
     (dict(physics="quick"), "physics='quick' is not allowed; choose one of: faithful, fast"),
     (dict(env="mobile-robot", physics="fast"),
      "physics='fast' applies to the DM Control tasks only"),
+    (dict(reward_formulation="outcome_in_base"),
+     "reward_formulation='outcome_in_base' applies to the mobile-robot env only"),
+    (dict(env="mobile-robot", reward_formulation="inside"),
+     "reward_formulation='inside' is not allowed; choose one of: outcome_outside, "),
 ])
 def test_bad_input_fails_with_one_line_naming_what_is_allowed(overrides, message):
     with pytest.raises(ConfigError) as e:

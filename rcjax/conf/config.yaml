@@ -14,6 +14,7 @@ seeds: 1                   # how many seeds (vmapped)
 seed: 0                    # first seed
 total_steps: null          # env steps per run
 physics: faithful          # DM Control solver: faithful (dm_control's) | fast (line search capped; docs/dmc.md)
+reward_formulation: outcome_outside  # mobile-robot: outcome_outside (r_g outside the curriculum) | outcome_in_base (ablation)
 
 # Switch criteria (SPEC section 1)
 t_fixed: 500000
