@@ -23,7 +23,7 @@ from rcjax.trainer import Runner
 
 
 def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: int,
-            chunks_per_call: int, physics: str = "faithful") -> dict:
+            chunks_per_call: int, physics: str = "fast") -> dict:
     exp = resolve(flat_defaults(env=env_name, algo=algo, seeds=runs, prefill_steps=1000,
                                 buffer_capacity=buffer_capacity, physics=physics,
                                 total_steps=1000 * (1 + chunks_per_call * (chunks + 1))))
@@ -76,7 +76,7 @@ def main() -> None:
     p.add_argument("--chunks", type=int, default=3, help="timed calls after the warm-up")
     p.add_argument("--chunks-per-call", type=int, default=1)
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
-    p.add_argument("--physics", default="faithful", help="DM Control solver: faithful | fast")
+    p.add_argument("--physics", default="fast", help="DM Control solver: fast | faithful")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]

@@ -32,7 +32,7 @@ def main() -> None:
                    help="Brax env steps after its 1000-step prefill (first epoch = compile)")
     p.add_argument("--no-brax", action="store_true")
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
-    p.add_argument("--physics", default="faithful",
+    p.add_argument("--physics", default="fast",
                    help="DM Control solver settings, for rcjax and Brax alike: faithful | fast")
     p.add_argument("--out", default=None)
     args = p.parse_args()

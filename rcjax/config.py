@@ -56,7 +56,7 @@ CHOICES = {
 
 # Options of one env family, passed to envs.make: key -> (family, default).
 ENV_OPTIONS = {
-    "physics": ("dmc", "faithful"),
+    "physics": ("dmc", "fast"),
     "reward_formulation": ("mobile_robot", "outcome_outside"),
 }
 FAMILY_NAMES = {"dmc": "DM Control tasks", "mobile_robot": "mobile-robot env"}

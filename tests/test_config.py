@@ -55,9 +55,9 @@ def test_seeds_and_lists_expand_into_vmapped_runs():
 
 
 def test_physics_reaches_the_dm_control_env_only():
-    assert resolve(flat_defaults(env="walker-run")).env_kwargs == {"physics": "faithful"}
-    assert resolve(flat_defaults(env="walker-run", physics="fast")).env_kwargs == {
-        "physics": "fast"}
+    assert resolve(flat_defaults(env="walker-run")).env_kwargs == {"physics": "fast"}
+    assert resolve(flat_defaults(env="walker-run", physics="faithful")).env_kwargs == {
+        "physics": "faithful"}
     assert resolve(flat_defaults(env="mobile-robot")).env_kwargs == {
         "reward_formulation": "outcome_outside"}
 
@@ -91,8 +91,8 @@ def test_the_config_is_not_mutated():
     (dict(prefill_steps=500), "prefill_steps=500 must be a multiple of chunk_steps=1000"),
     (dict(bogus=1), "unknown key 'bogus'; allowed keys: "),
     (dict(physics="quick"), "physics='quick' is not allowed; choose one of: faithful, fast"),
-    (dict(env="mobile-robot", physics="fast"),
-     "physics='fast' applies to the DM Control tasks only"),
+    (dict(env="mobile-robot", physics="faithful"),
+     "physics='faithful' applies to the DM Control tasks only"),
     (dict(reward_formulation="outcome_in_base"),
      "reward_formulation='outcome_in_base' applies to the mobile-robot env only"),
     (dict(env="mobile-robot", reward_formulation="inside"),

@@ -13,7 +13,7 @@ w_target: null             # target weight of r_aux, in [0, 1); list = sweep
 seeds: 1                   # how many seeds (vmapped)
 seed: 0                    # first seed
 total_steps: null          # env steps per run
-physics: faithful          # DM Control solver: faithful (dm_control's) | fast (line search capped; docs/dmc.md)
+physics: fast              # DM Control solver: fast (line search capped) | faithful (dm_control's); docs/dmc.md
 reward_formulation: outcome_outside  # mobile-robot: outcome_outside (r_g outside the curriculum) | outcome_in_base (ablation)
 
 # Switch criteria (SPEC section 1)
