@@ -63,6 +63,21 @@ class MetricsLog:
             w.close()
 
 
+def read_history(run_dir: str, num_runs: int) -> dict[str, np.ndarray]:
+    """``metrics.csv`` back as name -> array ``[chunks, num_runs]`` (numeric columns;
+    empty cells, e.g. NaN metrics, read as NaN): the whole run, also after resumes."""
+    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = {}
+    for name in rows[0] if rows else ():
+        try:
+            values = [float(r[name]) if r[name] not in ("", "nan") else math.nan for r in rows]
+        except ValueError:
+            continue
+        out[name] = np.asarray(values).reshape(-1, num_runs)
+    return out
+
+
 def _scalar(x):
     x = np.asarray(x).item()
     return int(x) if isinstance(x, (bool, np.bool_)) else x

@@ -20,7 +20,7 @@ import yaml
 import envs
 from rcjax.checkpoint import Checkpointer
 from rcjax.config import ConfigError, Experiment, check_keys, local_devices, resolve
-from rcjax.logger import MetricsLog
+from rcjax.logger import MetricsLog, read_history
 from rcjax.trainer import Runner
 
 # Keys a resumed run may change; everything else comes from its config.yaml.
@@ -207,8 +207,8 @@ def _main(cfg) -> None:
         checkpoint_every=int(settings["checkpoint_every"]),
         chunks_per_call=int(settings["chunks_per_call"]), devices=devices,
     )
-    if history:
-        print(summary(exp, history))
+    if history:  # from metrics.csv: the whole run, not only this process's chunks
+        print(summary(exp, read_history(run_dir, exp.num_runs)))
 
 
 def _precheck(argv: list[str]) -> None:

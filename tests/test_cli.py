@@ -50,6 +50,11 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path):
     rows = read_csv(run_dir / "metrics.csv")
     assert [int(r["chunk"]) for r in rows] == [1, 2, 3, 4, 5]
     assert [int(r["step"]) for r in rows] == [100, 200, 300, 400, 500]
+    # The closing summary averages the whole run (all 5 chunks < 50k steps),
+    # not only the 2 chunks of the resumed process.
+    mean = sum(float(r["r_base"]) for r in rows) / 5
+    run0 = next(line for line in out.stdout.splitlines() if line.split()[:2] == ["0", "0"])
+    assert float(run0.split()[3]) == pytest.approx(mean, abs=5e-5)
 
 
 @pytest.mark.parametrize("args, message", [
