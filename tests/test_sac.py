@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-from np_oracle import np64, np_huber, np_mlp, np_twin, perturb
+from np_oracle import check_vmapped_update, np64, np_huber, np_mlp, np_twin, perturb
 
 from rcjax import sac
 from rcjax.types import Batch
@@ -223,20 +223,4 @@ def test_jit_vmap_over_state_and_hp():
     np.testing.assert_allclose(jnp.exp(states.log_alpha), [1.0, 0.5, 0.1], rtol=1e-6)
     batch = jax.tree.map(lambda x: jnp.stack([x] * n), stack1(make_batch()))
 
-    @jax.jit
-    @chex.assert_max_traces(n=1)
-    def step(st, b, k, h):
-        return jax.vmap(lambda s_, b_, k_, h_: sac.update(s_, b_, k_, CFG, h_))(st, b, k, h)
-
-    ks = jnp.stack([jax.random.key(9)] * n)
-    s1, m1 = step(states, batch, ks, hp)
-    s2, m2 = step(s1, batch, ks, hp)
-    assert m2["critic_loss"].shape == (n,)
-    w = s2.actor_params["params"]["MLP_0"]["Dense_0"]["kernel"]
-    assert not np.allclose(w[0], w[1]) and not np.allclose(w[1], w[2])
-    # run 1 of the batched program equals the single-run update
-    h1 = jax.tree.map(lambda x: x[1], hp)
-    single, ms = update(jax.tree.map(lambda x: x[1], states),
-                            jax.tree.map(lambda x: x[1], batch), jax.random.key(9), CFG, h1)
-    chex.assert_trees_all_close(jax.tree.map(lambda x: x[1], s1), single, atol=1e-6)
-    chex.assert_trees_all_close(jax.tree.map(lambda x: x[1], m1), ms, atol=1e-6)
+    check_vmapped_update(sac.update, update, CFG, states, batch, hp, run=1)
