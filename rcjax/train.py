@@ -25,6 +25,10 @@ from rcjax.trainer import Runner
 
 # Keys a resumed run may change; everything else comes from its config.yaml.
 RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_every"}
+# Keys added after runs were already written, with the behaviour those runs had
+# (a run dir without the key resumes as it was trained); other new keys take
+# today's default.
+WRITTEN_BEFORE = {"physics": "faithful", "reward_formulation": "outcome_outside"}
 
 
 class _Interrupt:
@@ -180,8 +184,7 @@ def _resume_settings(settings: dict, overridden: list[str]) -> dict:
     with open(path) as f:
         saved = yaml.safe_load(f)
     saved.update({k: settings[k] for k in overridden if k in RESUMABLE})
-    # Keys added to rcjax after the run was written take their defaults.
-    saved.update({k: v for k, v in settings.items() if k not in saved})
+    saved.update({k: WRITTEN_BEFORE.get(k, v) for k, v in settings.items() if k not in saved})
     saved["resume"] = run_dir
     return saved
 

@@ -121,3 +121,17 @@ def test_mobile_robot_trains_with_sac_and_td3_and_reports_success(tmp_path, curr
         rows = read_csv(tmp_path / "sweep" / job / "metrics.csv")
         assert len(rows) == 3 and "success_rate" in rows[0]
         assert all(r["r_base"] != "nan" for r in rows)
+
+
+def test_a_run_written_before_a_key_existed_resumes_as_it_was_trained(tmp_path):
+    # physics=fast became the default after runs with dm_control's solver
+    # (physics=faithful, then implicit) were written: those resume unchanged.
+    from rcjax.defaults import flat_defaults
+    from rcjax.train import _resume_settings
+
+    saved = flat_defaults(env="walker-run", run_dir=str(tmp_path))
+    del saved["physics"]
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(saved))
+    settings = flat_defaults(resume=str(tmp_path))
+    assert settings["physics"] == "fast"
+    assert _resume_settings(settings, ["resume"])["physics"] == "faithful"
