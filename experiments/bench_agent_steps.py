@@ -23,9 +23,11 @@ from rcjax.trainer import Runner
 
 
 def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: int,
-            chunks_per_call: int, physics: str = "fast") -> dict:
+            chunks_per_call: int, physics: str | None = None) -> dict:
+    """``physics`` (DM Control tasks only; others ignore it): None = the trainer's default."""
+    env_option = {"physics": physics} if physics and envs.family(env_name) == "dmc" else {}
     exp = resolve(flat_defaults(env=env_name, algo=algo, seeds=runs, prefill_steps=1000,
-                                buffer_capacity=buffer_capacity, physics=physics,
+                                buffer_capacity=buffer_capacity, **env_option,
                                 total_steps=1000 * (1 + chunks_per_call * (chunks + 1))))
     env = envs.make(env_name, **exp.env_kwargs)
     runner = Runner(exp.train, env, chunks_per_call=chunks_per_call)
@@ -76,7 +78,8 @@ def main() -> None:
     p.add_argument("--chunks", type=int, default=3, help="timed calls after the warm-up")
     p.add_argument("--chunks-per-call", type=int, default=1)
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
-    p.add_argument("--physics", default="fast", help="DM Control solver: fast | faithful")
+    p.add_argument("--physics", default=None,
+                   help="DM Control solver: fast | faithful (default: the trainer's)")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]

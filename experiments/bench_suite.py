@@ -20,6 +20,7 @@ import jax
 
 import envs
 from experiments import bench_agent_steps, bench_floor
+from rcjax.defaults import flat_defaults
 
 
 def main() -> None:
@@ -32,7 +33,7 @@ def main() -> None:
                    help="Brax env steps after its 1000-step prefill (first epoch = compile)")
     p.add_argument("--no-brax", action="store_true")
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
-    p.add_argument("--physics", default="fast",
+    p.add_argument("--physics", default=flat_defaults()["physics"],
                    help="DM Control solver settings, for rcjax and Brax alike: faithful | fast")
     p.add_argument("--out", default=None)
     args = p.parse_args()

@@ -1,12 +1,13 @@
-"""Why one rcjax run is slower than Brax's SAC on a 2-core CPU (issue 6): the update order.
+"""Where one rcjax run loses to Brax's SAC on a 2-core CPU (issue 6): the update, timed alone.
 
     python -m experiments.bench_update_order --obs 3 --act 1 --updates 1000 --repeats 5
 
 rcjax's SAC update (``rcjax.sac.update``) trains the actor on the critic it
 has just updated, as SB3 and CleanRL do; Brax's ``sgd_step`` trains the actor
-(and alpha) on the critic from *before* the step, so the critic's and the
-actor's forward/backward passes are independent and XLA's CPU runtime can run
-them at the same time on two cores. This times 1000 scanned updates at batch
+(and alpha) on the critic from *before* the step, which leaves the critic's
+and the actor's passes independent (the hypothesis tested here: that XLA's
+CPU runtime overlaps them; measured, it does not pay, see BENCHMARKS.md).
+This times 1000 scanned updates at batch
 128 (2 x 256 MLPs) of ``sac.update`` against a diagnostic variant that differs
 only in that the actor loss reads the old critic, and against Brax's own
 ``sgd_step`` (its networks and losses: MSE critic loss, an extra actor

@@ -36,7 +36,7 @@ def _flat_reward(ts) -> float:
     return float(ts.reward or 0.0)
 
 
-def divergence(name: str, env, resets: int, horizon: int, seed: int = 0) -> dict:
+def divergence(env, resets: int, horizon: int, seed: int = 0) -> dict:
     """qpos and reward gaps to dm_control from dm_control's own reset states."""
     domain, task = env.domain, env.task
     rng = np.random.default_rng(seed)
@@ -125,7 +125,7 @@ def compare(name: str, episodes: int, resets: int, horizon: int, speed_batch: in
         env = envs.make(name, physics=physics)
         r = {"opt": {"iterations": int(env.mj_model.opt.iterations),
                      "ls_iterations": int(env.mj_model.opt.ls_iterations)}}
-        r.update(divergence(name, env, resets, horizon))
+        r.update(divergence(env, resets, horizon))
         r["return"] = _stats(mjx_returns(env, episodes))
         if speed_batch:
             r["env_steps_per_s"] = round(speed(env, speed_batch), 1)

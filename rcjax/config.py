@@ -19,6 +19,7 @@ import numpy as np
 
 import envs
 from rcjax import curriculum, sac, td3
+from rcjax.defaults import flat_defaults
 from rcjax.trainer import HParams, TrainConfig, default_reset_pool
 
 
@@ -54,12 +55,11 @@ CHOICES = {
     "reward_formulation": ("outcome_outside", "outcome_in_base"),  # envs.mobile_robot.rewards
 }
 
-# Options of one env family, passed to envs.make: key -> (family, default).
-ENV_OPTIONS = {
-    "physics": ("dmc", "fast"),
-    "reward_formulation": ("mobile_robot", "outcome_outside"),
-}
+# Options of one env family, passed to envs.make: key -> family. Another
+# family's env takes only the default (conf/config.yaml).
+ENV_OPTIONS = {"physics": "dmc", "reward_formulation": "mobile_robot"}
 FAMILY_NAMES = {"dmc": "DM Control tasks", "mobile_robot": "mobile-robot env"}
+_YAML_DEFAULTS = flat_defaults()
 
 # Leaf hyper-parameters: one value or a list (a sweep axis, vmapped).
 AGENT_LEAVES = {"sac": [f.name for f in dataclasses.fields(sac.SACParams)],
@@ -151,11 +151,11 @@ def resolve(flat: dict) -> Experiment:
     _one_of("switch", s["switch"])
     _one_of("anneal", s["anneal"])
     env_kwargs = {}
-    for key, (family, default) in ENV_OPTIONS.items():
+    for key, family in ENV_OPTIONS.items():
         value = _one_of(key, s[key])
         if envs.family(env_name) == family:
             env_kwargs[key] = value
-        elif value != default:
+        elif value != _YAML_DEFAULTS[key]:
             raise ConfigError(f"{key}={value!r} applies to the {FAMILY_NAMES[family]} only "
                               f"(env={env_name!r} does not take it)")
     for key in LEAVES:

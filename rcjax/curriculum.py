@@ -315,10 +315,11 @@ def update(cfg, params, state, *, step, r_base_mean, actor_fit_loss,
     recorded = state.replace(history=_push(state.history, r_base_mean), count=state.count + 1)
     if cfg.mode == "none":
         return recorded.replace(w=_f32(params.w_target))
-    fires, streak = check_switch(
-        cfg, params, state, step=step, r_base_mean=r_base_mean, actor_fit_loss=actor_fit_loss
-    )
-    if not can_switch:
+    if can_switch:
+        fires, streak = check_switch(
+            cfg, params, state, step=step, r_base_mean=r_base_mean,
+            actor_fit_loss=actor_fit_loss)
+    else:  # not even traced: the prefill program skips the Huber fit
         fires, streak = jnp.zeros((), bool), jnp.zeros((), jnp.int32)
     phase0 = state.phase == 0
     now = phase0 & fires

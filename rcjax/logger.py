@@ -71,7 +71,7 @@ def read_history(run_dir: str, num_runs: int) -> dict[str, np.ndarray]:
     out = {}
     for name in rows[0] if rows else ():
         try:
-            values = [float(r[name]) if r[name] not in ("", "nan") else math.nan for r in rows]
+            values = [float(r[name]) if r[name] != "" else math.nan for r in rows]
         except ValueError:
             continue
         out[name] = np.asarray(values).reshape(-1, num_runs)
