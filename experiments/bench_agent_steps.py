@@ -5,7 +5,10 @@ replay ratio 1, 2 x 256 MLPs, 1000-step chunks.
     python -m experiments.bench_agent_steps --env walker-run --runs 1 8 32
 
 Compile time is reported apart from the steady state (the timed chunks run
-after one warm-up call). Writes a JSON file when ``--out`` is given.
+after one warm-up call). ``device_peak_gib`` is the process's peak so far
+(in ``bench_suite`` it includes the floor's 8192^2 matmul, ~0.75 GiB);
+``train_program`` is the train program's own memory, from XLA. Writes a JSON
+file when ``--out`` is given.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
@@ -24,7 +28,13 @@ from rcjax.trainer import Runner
 
 def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: int,
             chunks_per_call: int, physics: str | None = None) -> dict:
-    """``physics`` (DM Control tasks only; others ignore it): None = the trainer's default."""
+    """``physics`` (DM Control tasks only; others ignore it): None = the trainer's default.
+
+    The prefill and train programs are compiled ahead of time in two threads
+    (XLA compiles without the GIL; on the GPU each MJX program takes tens of
+    seconds), so ``compile_s`` is the wall time of both; ``train_program``
+    is XLA's memory analysis of the train program for all ``runs``.
+    """
     env_option = {"physics": physics} if physics and envs.family(env_name) == "dmc" else {}
     exp = resolve(flat_defaults(env=env_name, algo=algo, seeds=runs, prefill_steps=1000,
                                 buffer_capacity=buffer_capacity, **env_option,
@@ -32,33 +42,40 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     env = envs.make(env_name, **exp.env_kwargs)
     runner = Runner(exp.train, env, chunks_per_call=chunks_per_call)
     t = time.perf_counter()
-    ts = runner.init(exp.hparams, exp.keys())
-    ts, _ = runner.prefill(exp.hparams, ts)
-    jax.block_until_ready(ts)
+    ts = jax.block_until_ready(runner.init(exp.hparams, exp.keys()))
     init_s = time.perf_counter() - t
+    t = time.perf_counter()
+    with ThreadPoolExecutor(2) as pool:
+        prefill, train = pool.map(lambda f: f.lower(exp.hparams, ts).compile(),
+                                  (runner.prefill, runner.train))
+    compile_s = time.perf_counter() - t
     state_bytes = sum(x.nbytes for x in jax.tree.leaves(ts))
     buffer_bytes = sum(x.nbytes for x in jax.tree.leaves(ts.buffer))  # all runs
-    t = time.perf_counter()
-    ts, m = runner.train(exp.hparams, ts)  # compiles
-    jax.block_until_ready(ts)
-    compile_s = time.perf_counter() - t
+    ts, _ = prefill(exp.hparams, ts)
+    ts, m = jax.block_until_ready(train(exp.hparams, ts))  # warm-up
     t = time.perf_counter()
     for _ in range(chunks):
-        ts, m = runner.train(exp.hparams, ts)
+        ts, m = train(exp.hparams, ts)
     jax.block_until_ready(ts)
     elapsed = time.perf_counter() - t
     steps = runs * exp.train.chunk_steps * chunks_per_call * chunks
+    mem = train.memory_analysis()
     return {
         "env": env_name, "physics": exp.env_kwargs.get("physics"), "algo": algo, "runs": runs,
         "batch_size": exp.train.batch_size,
         "chunk_steps": exp.train.chunk_steps, "chunks_per_call": chunks_per_call,
         "timed_chunks": chunks * chunks_per_call, "buffer_capacity": buffer_capacity,
-        "init_prefill_s": round(init_s, 2), "first_train_call_s": round(compile_s, 2),
+        "init_s": round(init_s, 2), "compile_s": round(compile_s, 2),
         "steady_s": round(elapsed, 3), "agent_steps_per_s": round(steps / elapsed, 1),
         "agent_steps_per_s_per_run": round(steps / elapsed / runs, 1),
         "r_base_last": float(m["r_base"].mean()),
         "state_mib_per_run": round(state_bytes / runs / 2**20, 1),
         "buffer_bytes_per_row": round(buffer_bytes / runs / buffer_capacity, 1),
+        # The train program's own footprint: the donated state is aliased, so
+        # its device memory is the arguments plus XLA's temporaries.
+        "train_program": {"argument_mib": round(mem.argument_size_in_bytes / 2**20, 1),
+                          "alias_mib": round(mem.alias_size_in_bytes / 2**20, 1),
+                          "temp_mib": round(mem.temp_size_in_bytes / 2**20, 1)},
         "device_peak_gib": _peak_gib(),
     }
 
@@ -99,7 +116,7 @@ def main() -> None:
           f"{'agent-steps/s':>15}{'per run':>10}{'MiB/run':>9}  device")
     for r in results:
         print(f"{r['env']:<18}{r['algo']:<5}{r['runs']:>4}{r['batch_size']:>6}"
-              f"{r['first_train_call_s']:>10.1f}{r['agent_steps_per_s']:>15.0f}"
+              f"{r['compile_s']:>10.1f}{r['agent_steps_per_s']:>15.0f}"
               f"{r['agent_steps_per_s_per_run']:>10.0f}{r['state_mib_per_run']:>9.0f}"
               f"  {r['device']}")
 

@@ -84,7 +84,7 @@ def print_table(results: list[dict]) -> None:
         fl = floors.get(r["env"])
         pct = (f"{100 * r['agent_steps_per_s'] / fl['floor_agent_steps_per_s']:.2f}"
                if fl else "-")
-        compile_s = r.get("first_train_call_s", r.get("compile_s"))
+        compile_s = r.get("compile_s")
         print(f"{r['env']:<18}{r['kind']:<10}{r['runs']:>4}{compile_s:>10.1f}"
               f"{r['agent_steps_per_s']:>15.0f}{r['agent_steps_per_s_per_run']:>10.0f}"
               f"{speedup:>8}{pct:>9}  {r['device']}")
