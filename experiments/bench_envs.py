@@ -82,9 +82,9 @@ def main() -> None:
         r["device"] = getattr(device, "device_kind", device.platform)
         results.append(r)
         print(json.dumps(r), flush=True)
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(results, f, indent=1)
+        if args.out:  # after every timing: a run cut by a time limit keeps what it measured
+            with open(args.out, "w") as f:
+                json.dump(results, f, indent=1)
     print(f"\n{'env':<20}{'physics':<10}{'batch':>7}{'compile s':>10}{'env-steps/s':>14}  device")
     for r in results:
         print(f"{r['env']:<20}{r.get('physics') or '-':<10}{r['batch']:>7}{r['compile_s']:>10.1f}"

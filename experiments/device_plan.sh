@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The device measurements still owed, in stages that each fit one 10-minute
+# device call (start the command with `source .whl/install.sh && `):
+#   bash experiments/device_plan.sh envs-fast "$OUT"      # issues 3, 4: every JAX env, batch 1/32/256/4096, physics=fast
+#   bash experiments/device_plan.sh envs-faithful "$OUT"  # issue 3: the twelve DM Control tasks, physics=faithful
+#   bash experiments/device_plan.sh walker "$OUT"         # issues 2, 6: walker-run N = 32, and traces of its env step
+#   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
+# Each stage writes its results as it goes, so a cut stage keeps what it measured.
+set -u
+stage=${1:?stage}
+shift
+export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+dmc="pendulum-swingup walker-run walker-walk cheetah-run reacher-easy reacher-hard finger-spin
+     finger-turn-easy finger-turn-hard ball_in_cup-catch fish-upright fish-swim"
+case $stage in
+  envs-fast)
+    out=${1:?out}
+    # shellcheck disable=SC2086
+    timeout 540 python -m experiments.bench_envs --env $dmc mobile-robot --batch 1 32 256 4096 \
+      --steps 100 --physics fast --compile-threads 16 --out "$out/envs_fast.json" \
+      > "$out/envs_fast.log" 2>&1
+    echo "bench_envs fast: rc=$?"; tail -60 "$out/envs_fast.log" | grep -v '^{' ;;
+  envs-faithful)
+    out=${1:?out}
+    # shellcheck disable=SC2086
+    timeout 540 python -m experiments.bench_envs --env $dmc --batch 1 32 256 4096 \
+      --steps 100 --physics faithful --compile-threads 16 --out "$out/envs_faithful.json" \
+      > "$out/envs_faithful.log" 2>&1
+    echo "bench_envs faithful: rc=$?"; tail -55 "$out/envs_faithful.log" | grep -v '^{' ;;
+  walker)
+    out=${1:?out}
+    timeout 200 python -m experiments.bench_suite --env walker-run --runs 32 --chunks 1 \
+      --no-brax --out "$out/suite_walker_n32.jsonl" > "$out/suite_walker_n32.log" 2>&1
+    echo "suite N=32: rc=$?"
+    for b in 1 64; do
+      timeout 150 python -m experiments.profile_step --what env --env walker-run --batch $b \
+        --steps 5 --out-dir "$out" > "$out/profile_b$b.log" 2>&1
+      echo "profile batch $b: rc=$?"; head -1 "$out/profile_b$b.log" | cut -c1-600
+    done
+    grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400 ;;
+  suite)
+    env=${1:?env}; out=${2:?out}
+    timeout 560 python -m experiments.bench_suite --env "$env" --runs 1 64 8 32 --chunks 1 \
+      --brax-steps 2000 --out "$out/suite_$env.jsonl" > "$out/suite_$env.log" 2>&1
+    echo "suite $env: rc=$?"; tail -12 "$out/suite_$env.log" | grep -v '^{' ;;
+  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker, suite" >&2; exit 2 ;;
+esac
