@@ -21,6 +21,7 @@ import jax
 import numpy as np
 
 import envs
+from experiments.bench_envs import build
 
 _records: list[np.ndarray] = []
 
@@ -45,25 +46,15 @@ def _instrument_solver() -> None:
 
 
 def count(name: str, batch: int, steps: int, physics: str) -> dict:
-    env = envs.make(name, physics=physics)
-    keys = jax.random.split(jax.random.PRNGKey(0), batch)
-    state = jax.jit(jax.vmap(env.reset))(keys)
-
-    def rollout(state, key):
-        def body(s, k):
-            a = jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
-            return jax.vmap(env.step)(s, a), None
-
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
-
+    compiled, state, _ = build(name, batch, steps, physics)  # traced after _instrument_solver
     _records.clear()
-    jax.block_until_ready(jax.jit(rollout)(state, jax.random.PRNGKey(1)))
+    jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))
     # Under vmap the debug callback is called once per env, in order, with a
     # scalar; unbatched, once per solve.
     n = np.concatenate([np.ravel(r) for r in _records]).reshape(-1, batch)  # [solves, batch]
     per_env, trip = n.mean(), n.max(axis=1).mean()
     return {"env": name, "physics": physics, "batch": batch, "solves": len(n),
-            "iterations_cap": int(env.model.opt.iterations),
+            "iterations_cap": int(envs.make(name, physics=physics).model.opt.iterations),
             "mean_per_env": round(float(per_env), 3), "max_any": int(n.max()),
             "p99_per_env": float(np.percentile(n, 99)),
             "loop_trips_per_solve": round(float(trip), 3),
