@@ -2,6 +2,7 @@
 
     python -m experiments.bench_envs --env walker-run pendulum-swingup --batch 1 32 256 4096
     python -m experiments.bench_envs --physics faithful fast      # both solver settings
+    python -m experiments.bench_envs --env walker-run --line-search scan early_exit
 
 The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. All
 (env, batch) programs are compiled first, ahead of time and in parallel
@@ -19,15 +20,19 @@ from concurrent.futures import ThreadPoolExecutor
 import jax
 
 import envs
-from envs.dmc.base import PHYSICS
+from envs.dmc.base import LINE_SEARCH, PHYSICS
+from envs.dmc.line_search import LOOPS
 
 
-def build(name: str, batch: int, steps: int, physics: str | None = None):
+def build(name: str, batch: int, steps: int, physics: str | None = None,
+          line_search: str | None = None):
     """Compiled rollout of ``steps`` vmapped random-action steps, and its inputs.
 
     ``physics`` (DM Control tasks only): ``faithful`` or ``fast``
-    (``envs.dmc.base.PHYSICS``); ``None`` is the env's default."""
-    env = envs.make(name) if physics is None else envs.make(name, physics=physics)
+    (``envs.dmc.base.PHYSICS``); ``line_search``: ``scan`` or ``early_exit``
+    (``envs.dmc.line_search``); ``None`` is the env's default."""
+    options = {k: v for k, v in (("physics", physics), ("line_search", line_search)) if v}
+    env = envs.make(name, **options)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     state = jax.jit(jax.vmap(env.reset))(keys)
 
@@ -43,9 +48,10 @@ def build(name: str, batch: int, steps: int, physics: str | None = None):
     return compiled, state, time.perf_counter() - t
 
 
-def measure(name: str, batch: int, steps: int, built=None, physics: str | None = None) -> dict:
+def measure(name: str, batch: int, steps: int, built=None, physics: str | None = None,
+            line_search: str | None = None) -> dict:
     compiled, state, compile_s = (built if built is not None
-                                  else build(name, batch, steps, physics))
+                                  else build(name, batch, steps, physics, line_search))
     state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))  # warm-up
     t = time.perf_counter()
     state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(2)))
@@ -54,6 +60,8 @@ def measure(name: str, batch: int, steps: int, built=None, physics: str | None =
          "env_steps_per_s": round(batch * steps / elapsed, 1)}
     if physics is not None:
         r["physics"] = physics
+    if envs.family(name) == "dmc":
+        r["line_search"] = line_search or LINE_SEARCH[physics or "faithful"]  # make's default
     return r
 
 
@@ -67,28 +75,35 @@ def main() -> None:
     p.add_argument("--compile-threads", type=int, default=8)
     p.add_argument("--physics", nargs="+", default=None, choices=list(PHYSICS),
                    help="solver settings of the DM Control tasks (default: the env's own)")
+    p.add_argument("--line-search", nargs="+", default=None, choices=list(LOOPS),
+                   help="the DM Control line search's loop (default: the physics setting's)")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]
-    cases = [(name, b, ph) for name in args.env for b in args.batch
-             for ph in (args.physics if args.physics and envs.family(name) == "dmc" else [None])]
+
+    def dmc_only(values, name):
+        return values if values and envs.family(name) == "dmc" else [None]
+
+    cases = [(name, b, ph, ls) for name in args.env for b in args.batch
+             for ph in dmc_only(args.physics, name) for ls in dmc_only(args.line_search, name)]
     t = time.perf_counter()
     with ThreadPoolExecutor(args.compile_threads) as pool:
-        built = list(pool.map(lambda c: build(c[0], c[1], args.steps, c[2]), cases))
+        built = list(pool.map(lambda c: build(c[0], c[1], args.steps, c[2], c[3]), cases))
     print(f"compiled {len(cases)} programs in {time.perf_counter() - t:.1f} s", flush=True)
     results = []
-    for (name, b, ph), bt in zip(cases, built):
-        r = measure(name, b, args.steps, bt, ph)
+    for (name, b, ph, ls), bt in zip(cases, built):
+        r = measure(name, b, args.steps, bt, ph, ls)
         r["device"] = getattr(device, "device_kind", device.platform)
         results.append(r)
         print(json.dumps(r), flush=True)
         if args.out:  # after every timing: a run cut by a time limit keeps what it measured
             with open(args.out, "w") as f:
                 json.dump(results, f, indent=1)
-    print(f"\n{'env':<20}{'physics':<10}{'batch':>7}{'compile s':>10}{'env-steps/s':>14}  device")
+    print(f"\n{'env':<20}{'physics':<10}{'line search':<12}{'batch':>7}{'compile s':>10}"
+          f"{'env-steps/s':>14}  device")
     for r in results:
-        print(f"{r['env']:<20}{r.get('physics') or '-':<10}{r['batch']:>7}{r['compile_s']:>10.1f}"
-              f"{r['env_steps_per_s']:>14.0f}  {r['device']}")
+        print(f"{r['env']:<20}{r.get('physics') or '-':<10}{r.get('line_search') or '-':<12}"
+              f"{r['batch']:>7}{r['compile_s']:>10.1f}{r['env_steps_per_s']:>14.0f}  {r['device']}")
 
 
 if __name__ == "__main__":

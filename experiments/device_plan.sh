@@ -3,7 +3,7 @@
 # device call (start the command with `source .whl/install.sh && `):
 #   bash experiments/device_plan.sh envs-fast "$OUT"      # issues 3, 4: every JAX env, batch 1/32/256/4096, physics=fast
 #   bash experiments/device_plan.sh envs-faithful "$OUT"  # issue 3: the twelve DM Control tasks, physics=faithful
-#   bash experiments/device_plan.sh walker "$OUT"         # issues 2, 6: walker-run N = 32, and traces of its env step
+#   bash experiments/device_plan.sh walker "$OUT"         # issues 2, 6: walker-run N = 32, scan vs early-exit line search, a trace
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
 # Each stage writes its results as it goes, so a cut stage keeps what it measured.
 set -u
@@ -33,12 +33,16 @@ case $stage in
     timeout 200 python -m experiments.bench_suite --env walker-run --runs 32 --chunks 1 \
       --no-brax --out "$out/suite_walker_n32.jsonl" > "$out/suite_walker_n32.log" 2>&1
     echo "suite N=32: rc=$?"
-    for b in 1 64; do
-      timeout 150 python -m experiments.profile_step --what env --env walker-run --batch $b \
-        --steps 5 --out-dir "$out" > "$out/profile_b$b.log" 2>&1
-      echo "profile batch $b: rc=$?"; head -1 "$out/profile_b$b.log" | cut -c1-600
-    done
-    grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400 ;;
+    # MJX's scan line search against the early exit (same iterates), on the GPU
+    timeout 200 python -m experiments.bench_envs --env walker-run cheetah-run --batch 1 64 \
+      --steps 100 --physics faithful fast --line-search scan early_exit --compile-threads 16 \
+      --out "$out/envs_line_search.json" > "$out/envs_line_search.log" 2>&1
+    echo "line search: rc=$?"
+    timeout 120 python -m experiments.profile_step --what env --env walker-run --batch 1 \
+      --steps 5 --physics fast --out-dir "$out" > "$out/profile_b1.log" 2>&1
+    echo "profile batch 1: rc=$?"; head -1 "$out/profile_b1.log" | cut -c1-600
+    grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400
+    tail -18 "$out/envs_line_search.log" ;;
   suite)
     env=${1:?env}; out=${2:?out}
     timeout 560 python -m experiments.bench_suite --env "$env" --runs 1 64 8 32 --chunks 1 \

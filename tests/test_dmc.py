@@ -712,3 +712,68 @@ def test_physics_setting_is_checked():
     with pytest.raises(ValueError, match="physics='quick' is not allowed; choose one of: "
                                          "faithful, fast"):
         envs.make("walker-run", physics="quick")
+
+
+@pytest.mark.parametrize("name", ["walker-run", "cheetah-run"])
+def test_early_exit_line_search_gives_the_same_trajectories(name):
+    """The early-exit line search runs the same iterates as MJX's scan: with
+    dm_control's settings, vmapped rollouts agree to float32 rounding."""
+    scan, early = (envs.make(name, line_search=loop) for loop in ("scan", "early_exit"))
+    assert envs.make(name).line_search == "early_exit"  # faithful's default
+    assert envs.make(name, physics="fast").line_search == "scan"
+    rng = np.random.default_rng(1)
+    actions = jnp.asarray(rng.uniform(-1, 1, (20, 3, scan.action_size)), jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(3), 3)
+
+    def rollout(env):
+        def run(keys, actions):
+            s = jax.vmap(env.reset)(keys)
+            return jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a),) * 2, s, actions)[1]
+
+        return jax.jit(run).lower(keys, actions).compile(FAST_COMPILE)(keys, actions)
+
+    want, got = rollout(scan), rollout(early)
+    # Same iterates; XLA compiles the two loop bodies apart, so float32
+    # rounding may differ: walker's qvel by 2e-4 of 40 at this optimisation
+    # level (bit-identical at the default level), cheetah not at all.
+    for got_x, want_x, what in ((got.data.physics.qpos, want.data.physics.qpos, "qpos"),
+                                (got.data.physics.qvel, want.data.physics.qvel, "qvel"),
+                                (got.obs, want.obs, "obs"), (got.r_base, want.r_base, "r_base")):
+        want_x = np.asarray(want_x)
+        err = np.abs(np.asarray(got_x) - want_x).max()
+        assert err <= 1e-5 * (1.0 + np.abs(want_x).max()), (what, err)
+
+
+def test_early_exit_line_search_is_scoped_to_the_block():
+    """Only code traced inside ``line_search.use("early_exit")`` (in that
+    thread) gets the while loop; MJX's own scan everywhere else."""
+    import threading
+
+    from mujoco.mjx._src import solver
+
+    from envs.dmc import line_search
+
+    def loop_kinds():
+        jaxpr = str(jax.make_jaxpr(lambda x: solver._while_loop_scan(
+            lambda v: v < 3.0, lambda v: v + 1.0, x, 5))(0.0))
+        return ("while" in jaxpr, "scan" in jaxpr)
+
+    with line_search.use("early_exit"):
+        assert loop_kinds() == (True, False)
+        other = []
+        t = threading.Thread(target=lambda: other.append(loop_kinds()))
+        t.start()
+        t.join()
+        assert other == [(False, True)]
+    assert loop_kinds() == (False, True)
+    # The early exit stops where the scan's no-ops begin: 0 -> 3, not 5.
+    with line_search.use("early_exit"):
+        assert float(jax.jit(lambda x: solver._while_loop_scan(
+            lambda v: v < 3.0, lambda v: v + 1.0, x, 5))(0.0)) == 3.0
+    assert float(solver._while_loop_scan(lambda v: v < 3.0, lambda v: v + 1.0, 0.0, 5)) == 3.0
+
+
+def test_line_search_setting_is_checked():
+    with pytest.raises(ValueError, match="line_search='fastest' is not allowed; choose one "
+                                         "of: scan, early_exit"):
+        envs.make("walker-run", line_search="fastest")

@@ -75,20 +75,30 @@ from flax import struct
 from mujoco import mjx
 
 from envs import core
+from envs.dmc import line_search as line_search_loop
 
-__all__ = ["DMCData", "DMCEnv", "PHYSICS", "tolerance", "step1"]
+__all__ = ["DMCData", "DMCEnv", "LINE_SEARCH", "PHYSICS", "tolerance", "step1"]
 
 # Solver settings (``physics=``), caps on dm_control's values. "faithful" keeps
 # dm_control's XML (Newton, 100-200 iterations, 50 line-search iterations,
-# tolerances 1e-8 / 0.01). In float32 MJX's line search rarely meets its
-# tolerance, so it runs all 50 of its iterations in every Newton iteration;
-# "fast" caps the line search only (Newton still stops at its tolerance). Its
-# effect on speed, dynamics and returns is measured in docs/dmc.md
-# (experiments/compare_physics.py): capping Newton's iterations to 4 instead
-# changes walker's trajectories, the line search at 6 does not.
+# tolerances 1e-8 / 0.01); "fast" caps the line search at 6 iterations
+# (Newton still stops at its tolerance). Its effect on speed, dynamics and
+# returns is measured in docs/dmc.md (experiments/compare_physics.py):
+# capping Newton's iterations to 4 instead changes walker's trajectories,
+# the line search at 6 does not.
 PHYSICS = {
     "faithful": {},
     "fast": {"ls_iterations": 6},
+}
+# How the line search loops (envs/dmc/line_search.py; both run the same
+# iterates). Under vmap MJX's own scan computes all 50
+# iterations of a faithful search, converged or not, where a walker search
+# converges after 3.8 on average: the early exit makes faithful 1.8-3.6x
+# faster on the CPU. With the cap at 6 the scan is as fast on the CPU
+# (docs/dmc.md, "Solver settings").
+LINE_SEARCH = {
+    "faithful": "early_exit",
+    "fast": "scan",
 }
 
 
@@ -237,12 +247,18 @@ class DMCEnv:
     # initialize_episode returns them (float32).
     task_param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
 
-    def __init__(self, physics: str = "faithful") -> None:
+    def __init__(self, physics: str = "faithful", line_search: str | None = None) -> None:
+        """``line_search``: ``"scan"`` (MJX's own) or ``"early_exit"``; ``None``
+        takes ``LINE_SEARCH[physics]``. Both give the same trajectories."""
         self.name = f"{self.domain}-{self.task.replace('_', '-')}"  # turn_easy: turn-easy
         if physics not in PHYSICS:
             raise ValueError(f"physics={physics!r} is not allowed; choose one of: "
                              f"{', '.join(PHYSICS)}")
         self.physics = physics
+        self.line_search = LINE_SEARCH[physics] if line_search is None else line_search
+        if self.line_search not in line_search_loop.LOOPS:
+            raise ValueError(f"line_search={line_search!r} is not allowed; choose one of: "
+                             f"{', '.join(line_search_loop.LOOPS)}")
         module = importlib.import_module(f"dm_control.suite.{self.domain}")
         xml, assets = module.get_model_and_assets()
         mj_model = self.edit_model(mujoco.MjModel.from_xml_string(xml, assets))
@@ -344,6 +360,14 @@ class DMCEnv:
     # ------------------------------------------------------------- contract
 
     def reset(self, key: jax.Array) -> core.EnvState:
+        with line_search_loop.use(self.line_search):
+            return self._reset(key)
+
+    def step(self, state: core.EnvState, action: jax.Array) -> core.EnvState:
+        with line_search_loop.use(self.line_search):
+            return self._step(state, action)
+
+    def _reset(self, key: jax.Array) -> core.EnvState:
         physics = mjx.make_data(self.model)  # mj_resetData: qpos0, zero velocity and controls
         physics, task = self.initialize_episode(key, physics)
         shapes = {k: tuple(jnp.shape(v)) for k, v in task.items()}
@@ -354,7 +378,7 @@ class DMCEnv:
         data = DMCData(physics=physics, task=task)
         return core.initial_state(data, self._observe(data))
 
-    def step(self, state: core.EnvState, action: jax.Array) -> core.EnvState:
+    def _step(self, state: core.EnvState, action: jax.Array) -> core.EnvState:
         ctrl = self.clip_action(action)
         physics = state.data.physics.replace(ctrl=ctrl)
 
