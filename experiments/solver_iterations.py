@@ -1,14 +1,18 @@
-"""How many Newton iterations MJX's constraint solver takes per MuJoCo step (issue 6).
+"""How many iterations MJX's constraint solver and its line search take (issue 6).
 
-    python -m experiments.solver_iterations --env walker-run cheetah-run --batch 1 64 --steps 200
+    python -m experiments.solver_iterations --env walker-run cheetah-run --batch 1 8 64 --steps 100
 
-Under ``vmap`` the solver's ``while`` loop runs until its slowest member has
-converged, so a batch of B envs pays ``max_b`` iterations on every MuJoCo
-step where one env pays its own. This counts both on a random-action
-rollout: the final ``solver_niter`` of every solve is read back through a
-debug callback (MJX does not return it in ``Data``). A diagnostic, not part
-of the library: it swaps the ``jax`` that ``mujoco.mjx._src.solver`` sees
-for one whose ``lax.while_loop`` reports its final iteration count.
+Under ``vmap`` a loop runs until its slowest member has converged, so a
+batch of B envs pays ``max_b`` iterations where one env pays its own; MJX's
+line search, a ``scan`` of no-op-once-converged bodies, pays its cap
+(``ls_iterations``) always. This counts, on a random-action rollout, the
+final iteration count of every Newton solve (``solver_niter``) and every line
+search (``ls_iter``), read back through debug callbacks (MJX returns neither
+in ``Data``). A diagnostic, not part of the library: it swaps the ``jax``
+that ``mujoco.mjx._src.solver`` sees for one whose ``lax.while_loop``
+reports its count, and wraps the module's ``_while_loop_scan``; the rollout
+uses MJX's own (scan) line search, which takes the same iterates as the
+early exit (``envs/dmc/line_search.py``).
 """
 
 from __future__ import annotations
@@ -23,18 +27,21 @@ import numpy as np
 import envs
 from experiments.bench_envs import build
 
-_records: list[np.ndarray] = []
+_records: dict[str, list[np.ndarray]] = {"newton": [], "line_search": []}
 
 
 def _instrument_solver() -> None:
     from mujoco.mjx._src import solver
 
-    real = jax.lax.while_loop
+    def report(kind, n):
+        jax.debug.callback(lambda n: _records[kind].append(np.asarray(n)), n)
+
+    real_while = jax.lax.while_loop
 
     def while_loop(cond, body, init):
-        out = real(cond, body, init)
+        out = real_while(cond, body, init)
         if hasattr(out, "solver_niter"):  # the Newton / CG loop, not others
-            jax.debug.callback(lambda n: _records.append(np.asarray(n)), out.solver_niter)
+            report("newton", out.solver_niter)
         return out
 
     lax = types.SimpleNamespace(**{k: getattr(jax.lax, k) for k in dir(jax.lax)
@@ -44,21 +51,39 @@ def _instrument_solver() -> None:
     fake.lax = lax
     solver.jax = fake
 
+    real_scan = solver._while_loop_scan
+
+    def line_search_loop(cond_fun, body_fun, init_val, max_iter):
+        out = real_scan(cond_fun, body_fun, init_val, max_iter)
+        report("line_search", out.ls_iter)
+        return out
+
+    solver._while_loop_scan = line_search_loop
+
+
+def _stats(records: list[np.ndarray], batch: int, cap: int) -> dict:
+    # Under vmap a debug callback is called once per env, in order, with a
+    # scalar; unbatched, once per loop.
+    n = np.concatenate([np.ravel(r) for r in records]).reshape(-1, batch)  # [loops, batch]
+    return {"loops": len(n), "mean_per_env": round(float(n.mean()), 3), "max_any": int(n.max()),
+            "p99_per_env": float(np.percentile(n, 99)),
+            "trips_per_loop": round(float(n.max(axis=1).mean()), 3),
+            "share_at_cap": round(float((n >= cap).mean()), 4)}
+
 
 def count(name: str, batch: int, steps: int, physics: str) -> dict:
-    compiled, state, _ = build(name, batch, steps, physics)  # traced after _instrument_solver
-    _records.clear()
+    compiled, state, _ = build(name, batch, steps, physics, "scan")  # traced after instrumenting
+    for r in _records.values():  # what the reset ran (cheetah settles for 199 steps)
+        r.clear()
     jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))
-    # Under vmap the debug callback is called once per env, in order, with a
-    # scalar; unbatched, once per solve.
-    n = np.concatenate([np.ravel(r) for r in _records]).reshape(-1, batch)  # [solves, batch]
-    per_env, trip = n.mean(), n.max(axis=1).mean()
-    return {"env": name, "physics": physics, "batch": batch, "solves": len(n),
-            "iterations_cap": int(envs.make(name, physics=physics).model.opt.iterations),
-            "mean_per_env": round(float(per_env), 3), "max_any": int(n.max()),
-            "p99_per_env": float(np.percentile(n, 99)),
-            "loop_trips_per_solve": round(float(trip), 3),
-            "trips_over_mean": round(float(trip / per_env), 3)}
+    opt = envs.make(name, physics=physics).model.opt
+    out = {"env": name, "physics": physics, "batch": batch, "steps": steps,
+           "newton_cap": int(opt.iterations), "line_search_cap": int(opt.ls_iterations)}
+    caps = {"newton": out["newton_cap"], "line_search": out["line_search_cap"]}
+    for kind, records in _records.items():
+        if records:
+            out[kind] = _stats(records, batch, caps[kind])
+    return out
 
 
 def main() -> None:
@@ -66,12 +91,13 @@ def main() -> None:
     p.add_argument("--env", nargs="+", default=["walker-run"])
     p.add_argument("--batch", type=int, nargs="+", default=[1, 64])
     p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--physics", default="fast")
+    p.add_argument("--physics", nargs="+", default=["fast"])
     args = p.parse_args()
     _instrument_solver()
     for name in args.env:
-        for b in args.batch:
-            print(json.dumps(count(name, b, args.steps, args.physics)), flush=True)
+        for physics in args.physics:
+            for b in args.batch:
+                print(json.dumps(count(name, b, args.steps, physics)), flush=True)
 
 
 if __name__ == "__main__":
