@@ -20,13 +20,14 @@ from concurrent.futures import ThreadPoolExecutor
 import jax
 
 import envs
-from envs.dmc.base import LINE_SEARCH, PHYSICS
+from envs.dmc.base import PHYSICS
 from envs.dmc.line_search import LOOPS
 
 
 def build(name: str, batch: int, steps: int, physics: str | None = None,
           line_search: str | None = None):
-    """Compiled rollout of ``steps`` vmapped random-action steps, and its inputs.
+    """Compiled rollout of ``steps`` vmapped random-action steps, its input
+    state, its compile time and the env.
 
     ``physics`` (DM Control tasks only): ``faithful`` or ``fast``
     (``envs.dmc.base.PHYSICS``); ``line_search``: ``scan`` or ``early_exit``
@@ -45,13 +46,13 @@ def build(name: str, batch: int, steps: int, physics: str | None = None,
 
     t = time.perf_counter()
     compiled = jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile()
-    return compiled, state, time.perf_counter() - t
+    return compiled, state, time.perf_counter() - t, env
 
 
 def measure(name: str, batch: int, steps: int, built=None, physics: str | None = None,
             line_search: str | None = None) -> dict:
-    compiled, state, compile_s = (built if built is not None
-                                  else build(name, batch, steps, physics, line_search))
+    compiled, state, compile_s, env = (built if built is not None
+                                       else build(name, batch, steps, physics, line_search))
     state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))  # warm-up
     t = time.perf_counter()
     state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(2)))
@@ -60,8 +61,8 @@ def measure(name: str, batch: int, steps: int, built=None, physics: str | None =
          "env_steps_per_s": round(batch * steps / elapsed, 1)}
     if physics is not None:
         r["physics"] = physics
-    if envs.family(name) == "dmc":
-        r["line_search"] = line_search or LINE_SEARCH[physics or "faithful"]  # make's default
+    if hasattr(env, "line_search"):  # DM Control tasks
+        r["line_search"] = env.line_search
     return r
 
 

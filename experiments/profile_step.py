@@ -92,7 +92,7 @@ def trace_call(fn, args, log_dir: str) -> tuple[dict, float, str]:
 def env_program(name: str, batch: int, steps: int, physics: str | None):
     from experiments.bench_envs import build
 
-    compiled, state, compile_s = build(name, batch, steps, physics)
+    compiled, state, compile_s, _ = build(name, batch, steps, physics)
     key = jax.random.PRNGKey(1)
     state = jax.block_until_ready(compiled(state, key))  # warm-up
     return compiled, (state, key), batch * steps, compile_s

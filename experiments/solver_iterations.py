@@ -24,7 +24,6 @@ import types
 import jax
 import numpy as np
 
-import envs
 from experiments.bench_envs import build
 
 _records: dict[str, list[np.ndarray]] = {"newton": [], "line_search": []}
@@ -72,11 +71,12 @@ def _stats(records: list[np.ndarray], batch: int, cap: int) -> dict:
 
 
 def count(name: str, batch: int, steps: int, physics: str) -> dict:
-    compiled, state, _ = build(name, batch, steps, physics, "scan")  # traced after instrumenting
+    # Traced after _instrument_solver, with MJX's own (scan) line search.
+    compiled, state, _, env = build(name, batch, steps, physics, "scan")
     for r in _records.values():  # what the reset ran (cheetah settles for 199 steps)
         r.clear()
     jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))
-    opt = envs.make(name, physics=physics).model.opt
+    opt = env.model.opt
     out = {"env": name, "physics": physics, "batch": batch, "steps": steps,
            "newton_cap": int(opt.iterations), "line_search_cap": int(opt.ls_iterations)}
     caps = {"newton": out["newton_cap"], "line_search": out["line_search_cap"]}

@@ -255,10 +255,8 @@ class DMCEnv:
             raise ValueError(f"physics={physics!r} is not allowed; choose one of: "
                              f"{', '.join(PHYSICS)}")
         self.physics = physics
-        self.line_search = LINE_SEARCH[physics] if line_search is None else line_search
-        if self.line_search not in line_search_loop.LOOPS:
-            raise ValueError(f"line_search={line_search!r} is not allowed; choose one of: "
-                             f"{', '.join(line_search_loop.LOOPS)}")
+        self.line_search = line_search_loop.check(
+            LINE_SEARCH[physics] if line_search is None else line_search)
         module = importlib.import_module(f"dm_control.suite.{self.domain}")
         xml, assets = module.get_model_and_assets()
         mj_model = self.edit_model(mujoco.MjModel.from_xml_string(xml, assets))

@@ -71,13 +71,18 @@ def _install() -> None:
     solver._while_loop_scan = _dispatch
 
 
+def check(loop: str) -> str:
+    """``loop`` if it is one of :data:`LOOPS`, else a one-line error."""
+    if loop not in LOOPS:
+        raise ValueError(f"line_search={loop!r} is not allowed; choose one of: {', '.join(LOOPS)}")
+    return loop
+
+
 @contextlib.contextmanager
 def use(loop: str):
     """Trace MJX calls inside this block with the line-search ``loop``
     (``"scan"``: MJX's own; ``"early_exit"``: :func:`early_exit`)."""
-    if loop not in LOOPS:
-        raise ValueError(f"line_search={loop!r} is not allowed; choose one of: {', '.join(LOOPS)}")
-    if loop == "early_exit":
+    if check(loop) == "early_exit":
         _install()
     token = _mode.set(loop)
     try:
