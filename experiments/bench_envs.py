@@ -4,10 +4,10 @@
     python -m experiments.bench_envs --physics faithful fast      # both solver settings
     python -m experiments.bench_envs --env walker-run --line-search scan early_exit
 
-The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. All
-(env, batch) programs are compiled first, ahead of time and in parallel
-threads (XLA compiles without the GIL), then each is timed alone: compile time
-is reported apart and does not overlap any timing.
+The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. The
+(env, batch) programs are compiled ahead of time in waves of parallel threads
+(XLA compiles without the GIL), then each is timed alone: compile time is
+reported apart and does not overlap any timing.
 """
 
 from __future__ import annotations
@@ -85,21 +85,28 @@ def main() -> None:
     def dmc_only(values, name):
         return values if values and envs.family(name) == "dmc" else [None]
 
-    cases = [(name, b, ph, ls) for name in args.env for b in args.batch
+    # Batch-major, so a run cut by a time limit has every env at the small batches.
+    cases = [(name, b, ph, ls) for b in args.batch for name in args.env
              for ph in dmc_only(args.physics, name) for ls in dmc_only(args.line_search, name)]
-    t = time.perf_counter()
-    with ThreadPoolExecutor(args.compile_threads) as pool:
-        built = list(pool.map(lambda c: build(c[0], c[1], args.steps, c[2], c[3]), cases))
-    print(f"compiled {len(cases)} programs in {time.perf_counter() - t:.1f} s", flush=True)
     results = []
-    for (name, b, ph, ls), bt in zip(cases, built):
-        r = measure(name, b, args.steps, bt, ph, ls)
-        r["device"] = getattr(device, "device_kind", device.platform)
-        results.append(r)
-        print(json.dumps(r), flush=True)
-        if args.out:  # after every timing: a run cut by a time limit keeps what it measured
-            with open(args.out, "w") as f:
-                json.dump(results, f, indent=1)
+    # In waves of --compile-threads programs: compile a wave in parallel, then time
+    # each of its programs alone, so no compile overlaps a timing and a cut run
+    # has timed what it compiled.
+    for start in range(0, len(cases), args.compile_threads):
+        wave = cases[start:start + args.compile_threads]
+        t = time.perf_counter()
+        with ThreadPoolExecutor(len(wave)) as pool:
+            built = list(pool.map(lambda c: build(c[0], c[1], args.steps, c[2], c[3]), wave))
+        print(f"compiled {len(wave)} programs in {time.perf_counter() - t:.1f} s", flush=True)
+        for (name, b, ph, ls), bt in zip(wave, built):
+            r = measure(name, b, args.steps, bt, ph, ls)
+            r["device"] = getattr(device, "device_kind", device.platform)
+            results.append(r)
+            print(json.dumps(r), flush=True)
+            if args.out:  # after every timing: a run cut by a time limit keeps what it measured
+                with open(args.out, "w") as f:
+                    json.dump(results, f, indent=1)
+        del built  # free the wave's device states before the next
     print(f"\n{'env':<20}{'physics':<10}{'line search':<12}{'batch':>7}{'compile s':>10}"
           f"{'env-steps/s':>14}  device")
     for r in results:

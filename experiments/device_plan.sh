@@ -33,14 +33,17 @@ case $stage in
     timeout 200 python -m experiments.bench_suite --env walker-run --runs 32 --chunks 1 \
       --no-brax --out "$out/suite_walker_n32.jsonl" > "$out/suite_walker_n32.log" 2>&1
     echo "suite N=32: rc=$?"
+    for b in 1 64; do  # where a step's time goes, alone and vmapped
+      mkdir -p "$out/profile_b$b"
+      timeout 100 python -m experiments.profile_step --what env --env walker-run --batch $b \
+        --steps 5 --physics fast --out-dir "$out/profile_b$b" > "$out/profile_b$b.log" 2>&1
+      echo "profile batch $b: rc=$?"; head -1 "$out/profile_b$b.log" | cut -c1-600
+    done
     # MJX's scan line search against the early exit (same iterates), on the GPU
-    timeout 200 python -m experiments.bench_envs --env walker-run cheetah-run --batch 1 64 \
+    timeout 180 python -m experiments.bench_envs --env walker-run cheetah-run --batch 1 64 \
       --steps 100 --physics faithful fast --line-search scan early_exit --compile-threads 16 \
       --out "$out/envs_line_search.json" > "$out/envs_line_search.log" 2>&1
     echo "line search: rc=$?"
-    timeout 120 python -m experiments.profile_step --what env --env walker-run --batch 1 \
-      --steps 5 --physics fast --out-dir "$out" > "$out/profile_b1.log" 2>&1
-    echo "profile batch 1: rc=$?"; head -1 "$out/profile_b1.log" | cut -c1-600
     grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400
     tail -18 "$out/envs_line_search.log" ;;
   suite)
