@@ -4,7 +4,10 @@
 #   bash experiments/device_plan.sh envs-fast "$OUT"      # issues 3, 4: every JAX env, batch 1/32/256/4096, physics=fast
 #   bash experiments/device_plan.sh envs-faithful "$OUT"  # issue 3: the twelve DM Control tasks, physics=faithful
 #   bash experiments/device_plan.sh walker "$OUT"         # issues 2, 6: walker-run N = 32, scan vs early-exit line search, a trace
+#   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, collect, learn and chunk timed apart at N = 1, 8, 64
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
+# Measured so far: envs-fast (session 5). Owed, in this order: walker, envs-faithful,
+# phases, suite cheetah-run, suite mobile-robot.
 # Each stage writes its results as it goes, so a cut stage keeps what it measured.
 set -u
 stage=${1:?stage}
@@ -46,10 +49,15 @@ case $stage in
     echo "line search: rc=$?"
     grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400
     tail -18 "$out/envs_line_search.log" ;;
+  phases)
+    out=${1:?out}
+    timeout 560 python -m experiments.bench_phases --env walker-run --runs 1 8 64 --repeats 1 \
+      --out "$out/phases_walker.json" > "$out/phases_walker.log" 2>&1
+    echo "phases: rc=$?"; tail -6 "$out/phases_walker.log" ;;
   suite)
     env=${1:?env}; out=${2:?out}
     timeout 560 python -m experiments.bench_suite --env "$env" --runs 1 64 8 32 --chunks 1 \
       --brax-steps 2000 --out "$out/suite_$env.jsonl" > "$out/suite_$env.log" 2>&1
     echo "suite $env: rc=$?"; tail -12 "$out/suite_$env.log" | grep -v '^{' ;;
-  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker, suite" >&2; exit 2 ;;
+  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker, phases, suite" >&2; exit 2 ;;
 esac

@@ -1,0 +1,159 @@
+"""Where an agent-step's time goes for N vmapped runs (issue 6): a training
+chunk's phases, timed apart.
+
+    python -m experiments.bench_phases --env walker-run --runs 1 8 64
+
+A chunk (``rcjax.trainer.chunk``) collects ``chunk_steps`` env steps (policy,
+env step, auto-reset, buffer insert) and then makes ``grad_steps`` updates
+(sample + update). This compiles, vmapped over N runs as ``Runner`` does:
+
+* ``env``: the env alone, random actions at batch N (``bench_envs.build``);
+* ``collect``: the chunk's collection, from the trainer's own ``_collect``
+  and ``buffer.insert`` with the chunk's keys and pool;
+* ``learn``: the chunk's updates, the trainer's own ``_learn``;
+* ``chunk``: the whole chunk (``Runner.train``),
+
+and times each (best of ``--repeats`` calls after a warm-up), per env step
+or per update. ``collect - env`` is what the agent adds to a step (the
+policy's action, the insert, resets); ``chunk - collect - learn`` the rest
+of the chunk (pool refresh, metrics, the switch). Where ``env`` grows with
+N, the env is what stops N from scaling; where ``learn`` does, the learner.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+import jax.numpy as jnp
+
+import envs
+from experiments import bench_envs
+from rcjax import buffer as rb
+from rcjax import trainer
+from rcjax.config import resolve
+from rcjax.defaults import flat_defaults
+
+
+def _chunk_keys(ts):
+    # The same split as ``trainer.chunk``: k_pool, k_collect, k_learn, k_reinit, key.
+    return jax.random.split(ts.key, 5)
+
+
+def collect_phase(cfg: trainer.TrainConfig, env):
+    """``(hp, ts) -> ts`` for one run: the chunk's collection and insert."""
+
+    def run(hp, ts):
+        k_pool, k_collect, _, _, _ = _chunk_keys(ts)
+        ts = ts.replace(pool=jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool)),
+                        pool_index=jnp.zeros((), jnp.int32))
+        env_state, episode, rows, _, _ = trainer._collect(cfg, env, hp, ts, k_collect, False)
+        return ts.replace(env_state=env_state, episode=episode,
+                          buffer=rb.insert(ts.buffer, rows))
+
+    return run
+
+
+def learn_phase(cfg: trainer.TrainConfig):
+    """``(hp, ts) -> ts`` for one run: the chunk's updates at the current ``w``."""
+
+    def run(hp, ts):
+        _, _, k_learn, _, _ = _chunk_keys(ts)
+        agent, _ = trainer._learn(cfg, hp, ts.agent, ts.buffer, ts.curriculum.w, k_learn)
+        return ts.replace(agent=agent)
+
+    return run
+
+
+def setup(env_name: str, runs: int, buffer_capacity: int, physics: str | None = None,
+          chunk_steps: int = 1000, **overrides):
+    """The experiment, its env and ``Runner`` at the paper's protocol (one
+    1-chunk prefill), as ``bench_agent_steps`` builds them."""
+    options = {"physics": physics} if physics and envs.family(env_name) == "dmc" else {}
+    exp = resolve(flat_defaults(env=env_name, seeds=runs, chunk_steps=chunk_steps,
+                                prefill_steps=chunk_steps, buffer_capacity=buffer_capacity,
+                                total_steps=10 * chunk_steps, **options, **overrides))
+    env = envs.make(env_name, **exp.env_kwargs)
+    return exp, env, trainer.Runner(exp.train, env)
+
+
+def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1_000_000,
+            physics: str | None = None, chunk_steps: int = 1000) -> dict:
+    exp, env, runner = setup(env_name, runs, buffer_capacity, physics, chunk_steps)
+    cfg, hp = exp.train, exp.hparams
+    ts = runner.init(hp, exp.keys())
+    phases = {"collect": collect_phase(cfg, env), "learn": learn_phase(cfg)}
+    jitted = {name: jax.jit(jax.vmap(f), donate_argnums=1) for name, f in phases.items()}
+    t = time.perf_counter()
+    with ThreadPoolExecutor(5) as pool:
+        env_job = pool.submit(bench_envs.build, env_name, runs, cfg.chunk_steps,
+                              exp.env_kwargs.get("physics"))
+        jobs = {name: pool.submit(lambda f: f.lower(hp, ts).compile(), f)
+                for name, f in {**jitted, "chunk": runner.train, "prefill": runner.prefill}.items()}
+        compiled = {name: j.result() for name, j in jobs.items()}
+        env_rollout, env_state, _, _ = env_job.result()
+    compile_s = time.perf_counter() - t
+    ts, _ = compiled["prefill"](hp, ts)  # a buffer to sample from
+
+    def timed(name, ts):
+        t = time.perf_counter()
+        if name == "env":
+            jax.block_until_ready(env_rollout(env_state, jax.random.PRNGKey(1)))
+        elif name == "chunk":
+            ts, _ = compiled["chunk"](hp, ts)
+        else:
+            ts = compiled[name](hp, ts)
+        jax.block_until_ready(ts)
+        return ts, time.perf_counter() - t
+
+    names = ("env", "collect", "learn", "chunk")
+    best = dict.fromkeys(names, float("inf"))
+    for round_ in range(repeats + 1):
+        for name in names:
+            ts, s = timed(name, ts)
+            if round_:  # round 0 warms up
+                best[name] = min(best[name], s)
+    ms = {f"{n}_ms_per_step": round(1e3 * best[n] / cfg.chunk_steps, 4)
+          for n in ("env", "collect", "chunk")}
+    ms["learn_ms_per_update"] = round(1e3 * best["learn"] / cfg.grad_steps, 4)
+    device = jax.devices()[0]
+    return {"env": env_name, "physics": exp.env_kwargs.get("physics"), "runs": runs,
+            "algo": cfg.algo, "batch_size": cfg.batch_size, "chunk_steps": cfg.chunk_steps,
+            "grad_steps": cfg.grad_steps, "buffer_capacity": buffer_capacity,
+            "repeats": repeats, "compile_s": round(compile_s, 2), **ms,
+            "agent_steps_per_s": round(runs * cfg.chunk_steps / best["chunk"], 1),
+            "device": getattr(device, "device_kind", device.platform)}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", nargs="+", default=["walker-run"])
+    p.add_argument("--runs", type=int, nargs="+", default=[1, 8, 64])
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--buffer-capacity", type=int, default=1_000_000)
+    p.add_argument("--physics", default=None,
+                   help="DM Control solver: fast | faithful (default: the trainer's)")
+    p.add_argument("--out", default=None)
+    args = p.parse_args()
+    results = []
+    for env_name in args.env:
+        for n in args.runs:
+            results.append(measure(env_name, n, args.repeats, args.buffer_capacity, args.physics))
+            print(json.dumps(results[-1]), flush=True)
+            if args.out:  # after every N: a run cut by a time limit keeps what it measured
+                with open(args.out, "w") as f:
+                    json.dump(results, f, indent=1)
+    print(f"\n{'env':<18}{'N':>4}{'env ms':>9}{'collect ms':>12}{'learn ms':>10}"
+          f"{'chunk ms':>10}{'agent-steps/s':>15}  device")
+    for r in results:
+        print(f"{r['env']:<18}{r['runs']:>4}{r['env_ms_per_step']:>9.3f}"
+              f"{r['collect_ms_per_step']:>12.3f}{r['learn_ms_per_update']:>10.3f}"
+              f"{r['chunk_ms_per_step']:>10.3f}{r['agent_steps_per_s']:>15.0f}  {r['device']}")
+    print("(ms per env step, per update, and per agent-step of the whole chunk)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,35 @@
+"""experiments.bench_phases times the trainer's own work: its collect and
+learn phases, run one after the other, give the chunk's buffer and agent."""
+
+import chex
+import jax
+
+from experiments import bench_phases
+from rcjax import trainer
+
+
+def test_phases_compose_to_the_trainers_chunk():
+    exp, env, runner = bench_phases.setup("pendulum-swingup", 2, buffer_capacity=256,
+                                          chunk_steps=32, batch_size=16)
+    cfg, hp = exp.train, exp.hparams
+    ts = jax.block_until_ready(runner.prefill(hp, runner.init(hp, exp.keys()))[0])
+    collect = jax.jit(jax.vmap(bench_phases.collect_phase(cfg, env)))
+    learn = jax.jit(jax.vmap(bench_phases.learn_phase(cfg)))
+    phased = learn(hp, collect(hp, ts))
+    whole = jax.jit(jax.vmap(lambda h, s: trainer.chunk(cfg, env, h, s)[0]))(hp, ts)
+    chex.assert_trees_all_close(phased.buffer, whole.buffer, atol=0, rtol=0)
+    chex.assert_trees_all_close(phased.env_state, whole.env_state, atol=1e-6)
+    chex.assert_trees_all_close(phased.agent, whole.agent, atol=1e-5)
+    # ...and the learn phase did update the agent (the comparison is not vacuous).
+    moved = jax.tree.map(lambda a, b: float(abs(a - b).max()), phased.agent.actor_params,
+                         ts.agent.actor_params)
+    assert max(jax.tree.leaves(moved)) > 0
+
+
+def test_measure_reports_each_phase():
+    r = bench_phases.measure("pendulum-swingup", 2, repeats=1, buffer_capacity=256,
+                             chunk_steps=32)
+    for k in ("env_ms_per_step", "collect_ms_per_step", "learn_ms_per_update",
+              "chunk_ms_per_step"):
+        assert r[k] > 0, k
+    assert (r["runs"], r["chunk_steps"], r["grad_steps"]) == (2, 32, 32)
