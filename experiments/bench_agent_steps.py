@@ -14,13 +14,13 @@ file when ``--out`` is given.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
 import envs
+from experiments import report
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
 from rcjax.trainer import Runner
@@ -107,18 +107,13 @@ def main() -> None:
                         args.chunks_per_call, args.physics)
             r["device"] = getattr(device, "device_kind", device.platform)
             r["jax"] = jax.__version__
-            results.append(r)
-            print(json.dumps(r), flush=True)
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(results, f, indent=1)
-    print(f"\n{'env':<18}{'algo':<5}{'N':>4}{'batch':>6}{'compile s':>10}"
-          f"{'agent-steps/s':>15}{'per run':>10}{'MiB/run':>9}  device")
-    for r in results:
-        print(f"{r['env']:<18}{r['algo']:<5}{r['runs']:>4}{r['batch_size']:>6}"
-              f"{r['compile_s']:>10.1f}{r['agent_steps_per_s']:>15.0f}"
-              f"{r['agent_steps_per_s_per_run']:>10.0f}{r['state_mib_per_run']:>9.0f}"
-              f"  {r['device']}")
+            report.record(results, r, args.out)
+    print("\n" + report.table(results, [
+        ("env", -18, "env", ""), ("algo", -5, "algo", ""), ("N", 4, "runs", "d"),
+        ("batch", 6, "batch_size", "d"), ("compile s", 10, "compile_s", ".1f"),
+        ("agent-steps/s", 15, "agent_steps_per_s", ".0f"),
+        ("per run", 10, "agent_steps_per_s_per_run", ".0f"),
+        ("MiB/run", 9, "state_mib_per_run", ".0f"), ("device", -24, "device", "")]))
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ reported apart and does not overlap any timing.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -22,6 +21,7 @@ import jax
 import envs
 from envs.dmc.base import PHYSICS
 from envs.dmc.line_search import LOOPS
+from experiments import report
 
 
 def build(name: str, batch: int, steps: int, physics: str | None = None,
@@ -101,18 +101,13 @@ def main() -> None:
         for (name, b, ph, ls), bt in zip(wave, built):
             r = measure(name, b, args.steps, bt, ph, ls)
             r["device"] = getattr(device, "device_kind", device.platform)
-            results.append(r)
-            print(json.dumps(r), flush=True)
-            if args.out:  # after every timing: a run cut by a time limit keeps what it measured
-                with open(args.out, "w") as f:
-                    json.dump(results, f, indent=1)
+            report.record(results, r, args.out)
         del built  # free the wave's device states before the next
-    print(f"\n{'env':<20}{'physics':<10}{'line search':<12}{'batch':>7}{'compile s':>10}"
-          f"{'env-steps/s':>14}  device")
-    for r in results:
-        print(f"{r['env']:<20}{r.get('physics') or '-':<10}{r.get('line_search') or '-':<12}"
-              f"{r['batch']:>7}{r['compile_s']:>10.1f}{r['env_steps_per_s']:>14.0f}  {r['device']}")
-
+    print("\n" + report.table(results, [
+        ("env", -20, "env", ""), ("physics", -10, "physics", ""),
+        ("line search", -12, "line_search", ""), ("batch", 7, "batch", "d"),
+        ("compile s", 10, "compile_s", ".1f"), ("env-steps/s", 14, "env_steps_per_s", ".0f"),
+        ("device", -24, "device", "")]))
 
 if __name__ == "__main__":
     main()

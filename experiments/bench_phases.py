@@ -23,7 +23,6 @@ N, the env is what stops N from scaling; where ``learn`` does, the learner.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -31,7 +30,7 @@ import jax
 import jax.numpy as jnp
 
 import envs
-from experiments import bench_envs
+from experiments import bench_envs, report
 from rcjax import buffer as rb
 from rcjax import trainer
 from rcjax.config import resolve
@@ -141,17 +140,14 @@ def main() -> None:
     results = []
     for env_name in args.env:
         for n in args.runs:
-            results.append(measure(env_name, n, args.repeats, args.buffer_capacity, args.physics))
-            print(json.dumps(results[-1]), flush=True)
-            if args.out:  # after every N: a run cut by a time limit keeps what it measured
-                with open(args.out, "w") as f:
-                    json.dump(results, f, indent=1)
-    print(f"\n{'env':<18}{'N':>4}{'env ms':>9}{'collect ms':>12}{'learn ms':>10}"
-          f"{'chunk ms':>10}{'agent-steps/s':>15}  device")
-    for r in results:
-        print(f"{r['env']:<18}{r['runs']:>4}{r['env_ms_per_step']:>9.3f}"
-              f"{r['collect_ms_per_step']:>12.3f}{r['learn_ms_per_update']:>10.3f}"
-              f"{r['chunk_ms_per_step']:>10.3f}{r['agent_steps_per_s']:>15.0f}  {r['device']}")
+            report.record(results, measure(env_name, n, args.repeats, args.buffer_capacity,
+                                           args.physics), args.out)
+    print("\n" + report.table(results, [
+        ("env", -18, "env", ""), ("N", 4, "runs", "d"), ("env ms", 9, "env_ms_per_step", ".3f"),
+        ("collect ms", 12, "collect_ms_per_step", ".3f"),
+        ("learn ms", 10, "learn_ms_per_update", ".3f"),
+        ("chunk ms", 10, "chunk_ms_per_step", ".3f"),
+        ("agent-steps/s", 15, "agent_steps_per_s", ".0f"), ("device", -24, "device", "")]))
     print("(ms per env step, per update, and per agent-step of the whole chunk)")
 
 

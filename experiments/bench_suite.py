@@ -19,7 +19,7 @@ import json
 import jax
 
 import envs
-from experiments import bench_agent_steps, bench_floor
+from experiments import bench_agent_steps, bench_floor, report
 from rcjax.defaults import flat_defaults
 
 
@@ -73,27 +73,25 @@ def main() -> None:
 def print_table(results: list[dict]) -> None:
     floors = {r["env"]: r for r in results if r["kind"] == "floor"}
     brax = {r["env"]: r for r in results if r["kind"] == "brax"}
-    print(f"\n{'env':<18}{'trainer':<10}{'N':>4}{'compile s':>10}{'agent-steps/s':>15}"
-          f"{'per run':>10}{'x brax':>8}{'floor %':>9}  device")
-    for r in results:
-        if r["kind"] == "floor":
-            continue
+
+    def speedup(r):
         ref = brax.get(r["env"])
-        speedup = (f"{r['agent_steps_per_s'] / ref['agent_steps_per_s']:.1f}"
-                   if ref else "-")
+        return r["agent_steps_per_s"] / ref["agent_steps_per_s"] if ref else None
+
+    def floor_pct(r):
         fl = floors.get(r["env"])
-        pct = (f"{100 * r['agent_steps_per_s'] / fl['floor_agent_steps_per_s']:.2f}"
-               if fl else "-")
-        compile_s = r.get("compile_s")
-        print(f"{r['env']:<18}{r['kind']:<10}{r['runs']:>4}{compile_s:>10.1f}"
-              f"{r['agent_steps_per_s']:>15.0f}{r['agent_steps_per_s_per_run']:>10.0f}"
-              f"{speedup:>8}{pct:>9}  {r['device']}")
+        return 100 * r["agent_steps_per_s"] / fl["floor_agent_steps_per_s"] if fl else None
+
+    print("\n" + report.table([r for r in results if r["kind"] != "floor"], [
+        ("env", -18, "env", ""), ("trainer", -8, "kind", ""), ("N", 4, "runs", "d"),
+        ("compile s", 10, "compile_s", ".1f"), ("agent-steps/s", 14, "agent_steps_per_s", ".0f"),
+        ("per run", 9, "agent_steps_per_s_per_run", ".0f"), ("x brax", 7, speedup, ".1f"),
+        ("floor %", 8, floor_pct, ".2f"), ("device", -24, "device", "")]))
     for r in floors.values():
         print(f"floor {r['env']}: {r['flops_agent_step'] / 1e6:.0f} MFLOP/agent-step "
               f"(update {r['flops_update'] / 1e6:.0f}, env {r['flops_env_step'] / 1e6:.2f}) "
               f"at {r['matmul_flops_per_s'] / 1e12:.1f} TFLOP/s -> "
               f"{r['floor_agent_steps_per_s']:.0f} agent-steps/s")
-
 
 if __name__ == "__main__":
     main()

@@ -20,7 +20,6 @@ For each task and setting, against dm_control (MuJoCo C, float64):
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
@@ -30,6 +29,7 @@ from dm_control import suite
 
 import envs
 from envs.dmc.base import PHYSICS
+from experiments import report
 
 
 def _flat_reward(ts) -> float:
@@ -155,12 +155,8 @@ def main() -> None:
     args = p.parse_args()
     rows = []
     for name in args.env:
-        row = compare(name, args.episodes, args.resets, args.horizon, args.speed_batch)
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-        if args.out:
-            with open(args.out, "w") as f:
-                json.dump(rows, f, indent=1)
+        report.record(rows, compare(name, args.episodes, args.resets, args.horizon,
+                                    args.speed_batch), args.out)
     print(f"\n{'env':<20}{'setting':<10}{'qpos err @10':>13}{'@100':>10}{'r err':>9}"
           f"{'return mean':>13}{'sd':>8}{'steps/s':>9}")
     for row in rows:
