@@ -8,15 +8,17 @@ env step, auto-reset, buffer insert) and then makes ``grad_steps`` updates
 (sample + update). This compiles, vmapped over N runs as ``Runner`` does:
 
 * ``env``: the env alone, random actions at batch N (``bench_envs.build``);
+* ``reset``: one refill of the pool of fresh starts (``trainer.refill_pool``;
+  a chunk makes one every ``reset_every`` chunks);
 * ``collect``: the chunk's collection, from the trainer's own ``_collect``
-  and ``buffer.insert`` with the chunk's keys and pool;
+  and ``buffer.insert`` with the chunk's keys;
 * ``learn``: the chunk's updates, the trainer's own ``_learn``;
 * ``chunk``: the whole chunk (``Runner.train``),
 
 and times each (best of ``--repeats`` calls after a warm-up), per env step
 or per update. ``collect - env`` is what the agent adds to a step (the
-policy's action, the insert, resets); ``chunk - collect - learn`` the rest
-of the chunk (pool refresh, metrics, the switch). Where ``env`` grows with
+policy's action, the insert, auto-resets from the pool); ``chunk - collect -
+learn`` the rest of the chunk (refills, metrics, the switch). Where ``env`` grows with
 N, the env is what stops N from scaling; where ``learn`` does, the learner.
 """
 
@@ -27,7 +29,6 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
-import jax.numpy as jnp
 
 import envs
 from experiments import bench_envs, report
@@ -42,15 +43,25 @@ def _chunk_keys(ts):
     return jax.random.split(ts.key, 5)
 
 
+def reset_phase(cfg: trainer.TrainConfig, env):
+    """``(hp, ts) -> ts`` for one run: a refill of the pool of fresh starts
+    (a chunk makes one every ``reset_every`` chunks)."""
+
+    def run(hp, ts):
+        k_pool, _, _, _, _ = _chunk_keys(ts)
+        return trainer.refill_pool(cfg, env, ts, k_pool, True)
+
+    return run
+
+
 def collect_phase(cfg: trainer.TrainConfig, env):
     """``(hp, ts) -> ts`` for one run: the chunk's collection and insert."""
 
     def run(hp, ts):
-        k_pool, k_collect, _, _, _ = _chunk_keys(ts)
-        ts = ts.replace(pool=jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool)),
-                        pool_index=jnp.zeros((), jnp.int32))
-        env_state, episode, rows, _, _ = trainer._collect(cfg, env, hp, ts, k_collect, False)
-        return ts.replace(env_state=env_state, episode=episode,
+        _, k_collect, _, _, _ = _chunk_keys(ts)
+        env_state, pool_index, episode, rows, _, _ = trainer._collect(cfg, env, hp, ts,
+                                                                      k_collect, False)
+        return ts.replace(env_state=env_state, pool_index=pool_index, episode=episode,
                           buffer=rb.insert(ts.buffer, rows))
 
     return run
@@ -84,10 +95,11 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
     exp, env, runner = setup(env_name, runs, buffer_capacity, physics, chunk_steps)
     cfg, hp = exp.train, exp.hparams
     ts = runner.init(hp, exp.keys())
-    phases = {"collect": collect_phase(cfg, env), "learn": learn_phase(cfg)}
+    phases = {"reset": reset_phase(cfg, env), "collect": collect_phase(cfg, env),
+              "learn": learn_phase(cfg)}
     jitted = {name: jax.jit(jax.vmap(f), donate_argnums=1) for name, f in phases.items()}
     t = time.perf_counter()
-    with ThreadPoolExecutor(5) as pool:
+    with ThreadPoolExecutor(6) as pool:
         env_job = pool.submit(bench_envs.build, env_name, runs, cfg.chunk_steps,
                               exp.env_kwargs.get("physics"))
         jobs = {name: pool.submit(lambda f: f.lower(hp, ts).compile(), f)
@@ -108,7 +120,7 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
         jax.block_until_ready(ts)
         return ts, time.perf_counter() - t
 
-    names = ("env", "collect", "learn", "chunk")
+    names = ("env", "reset", "collect", "learn", "chunk")
     best = dict.fromkeys(names, float("inf"))
     for round_ in range(repeats + 1):
         for name in names:
@@ -118,10 +130,12 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
     ms = {f"{n}_ms_per_step": round(1e3 * best[n] / cfg.chunk_steps, 4)
           for n in ("env", "collect", "chunk")}
     ms["learn_ms_per_update"] = round(1e3 * best["learn"] / cfg.grad_steps, 4)
+    ms["reset_ms_per_refill"] = round(1e3 * best["reset"], 3)
     device = jax.devices()[0]
     return {"env": env_name, "physics": exp.env_kwargs.get("physics"), "runs": runs,
             "algo": cfg.algo, "batch_size": cfg.batch_size, "chunk_steps": cfg.chunk_steps,
             "grad_steps": cfg.grad_steps, "buffer_capacity": buffer_capacity,
+            "reset_pool": cfg.reset_pool, "reset_every": cfg.reset_every,
             "repeats": repeats, "compile_s": round(compile_s, 2), **ms,
             "agent_steps_per_s": round(runs * cfg.chunk_steps / best["chunk"], 1),
             "device": getattr(device, "device_kind", device.platform)}
@@ -144,11 +158,13 @@ def main() -> None:
                                            args.physics), args.out)
     print("\n" + report.table(results, [
         ("env", -18, "env", ""), ("N", 4, "runs", "d"), ("env ms", 9, "env_ms_per_step", ".3f"),
+        ("reset ms", 9, "reset_ms_per_refill", ".1f"), ("every", 6, "reset_every", "d"),
         ("collect ms", 12, "collect_ms_per_step", ".3f"),
         ("learn ms", 10, "learn_ms_per_update", ".3f"),
         ("chunk ms", 10, "chunk_ms_per_step", ".3f"),
         ("agent-steps/s", 15, "agent_steps_per_s", ".0f"), ("device", -24, "device", "")]))
-    print("(ms per env step, per update, and per agent-step of the whole chunk)")
+    print("(ms per env step, per refill of the reset pool (one every `every` chunks), per "
+          "update, and per agent-step of the whole chunk)")
 
 
 if __name__ == "__main__":

@@ -30,7 +30,11 @@ class ConfigError(ValueError):
 # SPEC section 1, hyper-parameter table, per environment family.
 FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
     "dmc": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=2_000_000,
-                w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0),
+                w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0,
+                # One batched reset per 10 chunks (11 starts per run): cheetah's
+                # reset settles for 200 physics steps, ~20 % of a chunk's
+                # collection on the GPU if drawn every chunk.
+                reset_every=10),
     "mobile_robot": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=1_000_000,
                          w_target=0.5, expl_noise_start=0.9, expl_noise_end=0.1,
                          expl_noise_steps=250_000,
@@ -71,7 +75,8 @@ LEAVES = sorted(set(AGENT_LEAVES["sac"]) | set(AGENT_LEAVES["td3"]) | set(CURRIC
 STATIC_KEYS = [
     "env", "algo", "curriculum", "switch", "anneal", "hidden", "policy_delay", "smooth_window",
     "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity", "chunk_steps",
-    "replay_ratio", "prefill_steps", "reset_pool", "reset_buffer", "reset_networks",
+    "replay_ratio", "prefill_steps", "reset_pool", "reset_every", "reset_buffer",
+    "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
     "chunks_per_call", "tensorboard", "progress", "devices", *ENV_OPTIONS,
 ]
@@ -198,9 +203,10 @@ def resolve(flat: dict) -> Experiment:
             slope_window=_int("slope_window", s["slope_window"], 2),
             m_fit=_int("m_fit", s["m_fit"], 1), m_slope=_int("m_slope", s["m_slope"], 1),
         )
+        reset_every = 1 if s["reset_every"] is None else _int("reset_every", s["reset_every"], 1)
         reset_pool = s["reset_pool"]
-        reset_pool = (default_reset_pool(chunk_steps, env.episode_length) if reset_pool is None
-                      else _int("reset_pool", reset_pool, 1))
+        reset_pool = (default_reset_pool(chunk_steps * reset_every, env.episode_length)
+                      if reset_pool is None else _int("reset_pool", reset_pool, 1))
         replay_ratio = float(s["replay_ratio"])
         if replay_ratio <= 0:
             raise ConfigError(f"replay_ratio={replay_ratio} must be > 0")
@@ -210,7 +216,7 @@ def resolve(flat: dict) -> Experiment:
             buffer_capacity=_int("buffer_capacity", s["buffer_capacity"], 1),
             chunk_steps=chunk_steps, replay_ratio=replay_ratio,
             prefill_steps=_int("prefill_steps", s["prefill_steps"], 0),
-            reset_pool=reset_pool, reset_buffer=bool(s["reset_buffer"]),
+            reset_pool=reset_pool, reset_every=reset_every, reset_buffer=bool(s["reset_buffer"]),
             reset_networks=bool(s["reset_networks"]),
         )
     except ConfigError:

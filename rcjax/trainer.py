@@ -44,7 +44,8 @@ class TrainConfig:
     chunk_steps: int = 1000
     replay_ratio: float = 1.0
     prefill_steps: int = 10_000
-    reset_pool: int = 2
+    reset_pool: int = 2  # fresh initial states per refill of the pool
+    reset_every: int = 1  # chunks between refills (a refill costs one batched reset)
     reset_buffer: bool = False
     reset_networks: bool = False
 
@@ -62,6 +63,8 @@ class TrainConfig:
                 f"chunk_steps * replay_ratio = {self.grad_steps} gradient steps per chunk "
                 f"must be a multiple of {k} (the {self.algo} update's step count)"
             )
+        if self.reset_every < 1:
+            raise ValueError(f"reset_every={self.reset_every} must be >= 1 (chunks)")
         if self.buffer_capacity < self.chunk_steps:
             raise ValueError(
                 f"buffer_capacity={self.buffer_capacity} must hold at least one chunk "
@@ -106,8 +109,8 @@ class TrainState:
     buffer: rb.BufferState
     curriculum: curriculum.CurriculumState
     env_state: EnvState
-    pool: EnvState  # fresh initial states, [reset_pool, ...], refilled every chunk
-    pool_index: jax.Array  # int32: next pool entry to use
+    pool: EnvState  # fresh initial states, [reset_pool, ...], refilled every reset_every chunks
+    pool_index: jax.Array  # int32: next pool entry to use (since the last refill)
     episode: EpisodeStats
     step: jax.Array  # int32: env steps taken
     key: jax.Array
@@ -132,7 +135,8 @@ def init(cfg: TrainConfig, env: Env, hp: HParams, key: jax.Array) -> TrainState:
 
 
 def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, random_actions: bool):
-    """``chunk_steps`` env steps; returns the state, the rows and per-step stats."""
+    """``chunk_steps`` env steps; returns the env state, the next pool index,
+    the episode sums, the rows and per-step stats."""
     algo = ALGORITHMS[cfg.algo]
     w_target = hp.curriculum.w_target
 
@@ -168,8 +172,8 @@ def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, rando
             "success": jnp.where(done, nxt.info.get("success", jnp.nan), 0.0).astype(
                 jnp.float32),
         }
-        # Auto-reset from the pool drawn at the chunk start (SPEC section 3): a
-        # fresh start per episode without computing a reset on every step.
+        # Auto-reset from the pool (SPEC section 3): a fresh start per episode
+        # without computing a reset on every step.
         fresh = jax.tree.map(lambda p: p[pool_index % cfg.reset_pool], ts.pool)
         env_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, nxt)
         episode = jax.tree.map(lambda x: jnp.where(done, 0.0, x), episode)
@@ -179,10 +183,10 @@ def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, rando
 
     keys = jax.random.split(key, cfg.chunk_steps)
     steps = ts.step + jnp.arange(cfg.chunk_steps, dtype=jnp.int32)
-    (env_state, _, episode), (rows, per_step, ended) = jax.lax.scan(
+    (env_state, pool_index, episode), (rows, per_step, ended) = jax.lax.scan(
         one_step, (ts.env_state, ts.pool_index, ts.episode), (keys, steps)
     )
-    return env_state, episode, rows, per_step, ended
+    return env_state, pool_index, episode, rows, per_step, ended
 
 
 def _learn(cfg: TrainConfig, hp: HParams, agent, buffer: rb.BufferState, w, key):
@@ -228,18 +232,36 @@ def _chunk_metrics(hp, used: curriculum.CurriculumState, new: curriculum.Curricu
     }
 
 
-def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: bool = False):
+def refill_pool(cfg: TrainConfig, env: Env, ts: TrainState, key, refill) -> TrainState:
+    """Draws ``reset_pool`` fresh initial states where ``refill`` (a bool).
+
+    ``refill`` is the same for every run (``Runner`` computes it outside the
+    runs' ``vmap``), so the ``cond`` stays a branch under ``vmap`` and the
+    chunks between refills compute no reset: on the GPU a batched reset costs
+    about what one does (cheetah's settles for 200 physics steps)."""
+
+    def fresh():
+        pool = jax.vmap(env.reset)(jax.random.split(key, cfg.reset_pool))
+        return pool, jnp.zeros((), jnp.int32)
+
+    pool, index = jax.lax.cond(refill, fresh, lambda: (ts.pool, ts.pool_index))
+    return ts.replace(pool=pool, pool_index=index)
+
+
+def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: bool = False,
+          refill=True):
     """One chunk of Algorithm 1 for one run: ``(ts, hp) -> (ts, metrics)``.
 
     With ``prefill=True`` the actions are uniform-random, no update is made and
-    the chunk's mean ``r_base`` enters the random-policy baseline.
+    the chunk's mean ``r_base`` enters the random-policy baseline. ``refill``
+    draws a new pool of initial states first (``refill_pool``).
     """
     algo = ALGORITHMS[cfg.algo]
     k_pool, k_collect, k_learn, k_reinit, key = jax.random.split(ts.key, 5)
-    pool = jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool))
-    ts = ts.replace(pool=pool, pool_index=jnp.zeros((), jnp.int32))
+    ts = refill_pool(cfg, env, ts, k_pool, refill)
 
-    env_state, episode, rows, per_step, ended = _collect(cfg, env, hp, ts, k_collect, prefill)
+    env_state, pool_index, episode, rows, per_step, ended = _collect(
+        cfg, env, hp, ts, k_collect, prefill)
     buffer = rb.insert(ts.buffer, rows)
     step = ts.step + cfg.chunk_steps
     r_base_mean = per_step["r_base"].mean()
@@ -273,14 +295,15 @@ def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: b
 
     ts = ts.replace(
         agent=agent, buffer=buffer, curriculum=new_cur, env_state=env_state,
-        episode=episode, step=step, key=key,
+        pool_index=pool_index, episode=episode, step=step, key=key,
     )
     return ts, _chunk_metrics(hp, cur, new_cur, step, per_step, ended, learn)
 
 
-def default_reset_pool(chunk_steps: int, episode_length: int) -> int:
-    """Enough fresh starts for every episode that can end within one chunk."""
-    return min(chunk_steps, math.ceil(chunk_steps / episode_length) + 1)
+def default_reset_pool(steps: int, episode_length: int) -> int:
+    """Enough fresh starts for every episode that can end within ``steps``
+    (the steps between two refills) by its time limit."""
+    return min(steps, math.ceil(steps / episode_length) + 1)
 
 
 class Runner:
@@ -309,7 +332,11 @@ class Runner:
 
         def run_chunks(hp, ts, prefill):
             def body(ts, _):
-                return jax.vmap(lambda h, s: chunk(cfg, env, h, s, prefill=prefill))(hp, ts)
+                # Runs step in lockstep: run 0's chunk count is every run's, and
+                # computed outside the vmap it keeps the refill a real branch.
+                refill = (ts.step[0] // cfg.chunk_steps) % cfg.reset_every == 0
+                return jax.vmap(lambda h, s: chunk(cfg, env, h, s, prefill=prefill,
+                                                   refill=refill))(hp, ts)
 
             return jax.lax.scan(body, ts, None, length=chunks_per_call)
 

@@ -13,12 +13,15 @@ def test_phases_compose_to_the_trainers_chunk():
                                           chunk_steps=32, batch_size=16)
     cfg, hp = exp.train, exp.hparams
     ts = jax.block_until_ready(runner.prefill(hp, runner.init(hp, exp.keys()))[0])
+    reset = jax.jit(jax.vmap(bench_phases.reset_phase(cfg, env)))
     collect = jax.jit(jax.vmap(bench_phases.collect_phase(cfg, env)))
     learn = jax.jit(jax.vmap(bench_phases.learn_phase(cfg)))
-    phased = learn(hp, collect(hp, ts))
+    phased = learn(hp, collect(hp, reset(hp, ts)))
     whole = jax.jit(jax.vmap(lambda h, s: trainer.chunk(cfg, env, h, s)[0]))(hp, ts)
     chex.assert_trees_all_close(phased.buffer, whole.buffer, atol=0, rtol=0)
     chex.assert_trees_all_close(phased.env_state, whole.env_state, atol=1e-6)
+    chex.assert_trees_all_equal(phased.pool, whole.pool)
+    chex.assert_trees_all_equal(phased.pool_index, whole.pool_index)
     chex.assert_trees_all_close(phased.agent, whole.agent, atol=1e-5)
     # ...and the learn phase did update the agent (the comparison is not vacuous).
     moved = jax.tree.map(lambda a, b: float(abs(a - b).max()), phased.agent.actor_params,
@@ -29,7 +32,7 @@ def test_phases_compose_to_the_trainers_chunk():
 def test_measure_reports_each_phase():
     r = bench_phases.measure("pendulum-swingup", 2, repeats=1, buffer_capacity=256,
                              chunk_steps=32)
-    for k in ("env_ms_per_step", "collect_ms_per_step", "learn_ms_per_update",
-              "chunk_ms_per_step"):
+    for k in ("env_ms_per_step", "reset_ms_per_refill", "collect_ms_per_step",
+              "learn_ms_per_update", "chunk_ms_per_step"):
         assert r[k] > 0, k
     assert (r["runs"], r["chunk_steps"], r["grad_steps"]) == (2, 32, 32)

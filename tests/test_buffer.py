@@ -356,7 +356,7 @@ def test_the_trainers_rollouts_meet_the_insert_contract():
         k_pool, k = jax.random.split(key)
         pool = jax.vmap(env.reset)(jax.random.split(k_pool, cfg.reset_pool))
         ts = ts.replace(pool=pool, pool_index=jnp.zeros((), jnp.int32))
-        env_state, episode, rows, _, _ = trainer._collect(cfg, env, hp, ts, k, True)
+        env_state, _, episode, rows, _, _ = trainer._collect(cfg, env, hp, ts, k, True)
         return ts.replace(env_state=env_state, episode=episode,
                           buffer=rb.insert(ts.buffer, rows)), rows
 

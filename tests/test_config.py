@@ -69,6 +69,17 @@ def test_the_mobile_robot_reward_ablation_is_a_config_key():
     assert exp.train.reset_pool == 64
 
 
+@pytest.mark.parametrize("env, every, pool", [
+    ("walker-run", 10, 11),  # DM Control: 1000-step episodes, one refill per 10 chunks
+    ("mobile-robot", 1, 64),
+    ("probe-action", 1, 1000),  # one-step episodes: every step of the chunk ends one
+])
+def test_reset_pool_defaults_per_family(env, every, pool):
+    train = resolve(flat_defaults(env=env)).train
+    assert (train.reset_every, train.reset_pool) == (every, pool)
+    assert resolve(flat_defaults(env=env, reset_every=3, reset_pool=5)).train.reset_every == 3
+
+
 def test_the_config_is_not_mutated():
     flat = flat_defaults(env="walker-run")
     before = dict(flat)
@@ -87,6 +98,7 @@ def test_the_config_is_not_mutated():
     (dict(w_target="high"), "w_target='high' must be a number"),
     (dict(gamma=1.5), "gamma=1.5 is outside [0, 1)"),
     (dict(batch_size=0), "batch_size=0 must be an integer >= 1"),
+    (dict(reset_every=0), "reset_every=0 must be an integer >= 1"),
     (dict(total_steps=1500), "total_steps=1500 must be a multiple of chunk_steps=1000"),
     (dict(prefill_steps=500), "prefill_steps=500 must be a multiple of chunk_steps=1000"),
     (dict(bogus=1), "unknown key 'bogus'; allowed keys: "),

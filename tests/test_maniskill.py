@@ -156,7 +156,7 @@ def test_trainer_auto_resets_at_50_steps_from_the_pool(direct):
     ts = Runner(exp.train, env).init(exp.hparams, exp.keys())
     collect = jax.jit(jax.vmap(lambda hp, ts, k: trainer._collect(exp.train, env, hp, ts, k,
                                                                   True)))
-    _, _, rows, _, ended = jax.device_get(
+    _, _, _, rows, _, ended = jax.device_get(
         collect(exp.hparams, ts, jax.random.split(jax.random.PRNGKey(3), 2)))
     first_seeds, pool_seeds = np.asarray(ts.env_state.data.seed), np.asarray(ts.pool.data.seed)
     env_direct, arm = direct("PullCubeMO-v1")

@@ -178,6 +178,39 @@ def test_each_compiled_function_is_traced_once():
     assert int(ts.step[0]) == 500
 
 
+def test_reset_pool_is_refilled_every_reset_every_chunks():
+    exp = tiny(reset_every=3)
+    # probe-action ends an episode at every step: 100 starts per chunk.
+    assert exp.train.reset_pool == 300  # enough for reset_every chunks
+    runner = runner_for(exp)
+    ts = runner.init(exp.hparams, exp.keys())
+    used = []
+    for c in range(6):
+        ts, _ = runner.step(exp.hparams, ts, c)
+        used.append(int(ts.pool_index[0]))
+    # Refills before chunks 0 and 3 (prefill included) start the index at 0; in
+    # between it runs on, so no start is used twice in a period.
+    assert used == [100, 200, 300, 100, 200, 300]
+    # The refill's predicate is the same for every run, so under vmap it stays a
+    # branch (a batched one would become a select that resets every chunk).
+    assert str(jax.make_jaxpr(runner.train)(exp.hparams, ts)).count("cond[") == 1
+
+
+def test_reset_pool_draws_fresh_states_at_each_refill():
+    exp = tiny(env="pendulum-swingup", chunk_steps=50, prefill_steps=50, total_steps=200,
+               buffer_capacity=400, reset_every=2, hidden=[8], batch_size=8)
+    assert exp.train.reset_pool == 2  # one 1000-step episode can end in 100 steps
+    runner = runner_for(exp)
+    ts = runner.init(exp.hparams, exp.keys())
+    pools = []
+    for c in range(4):
+        ts, _ = runner.step(exp.hparams, ts, c)
+        pools.append(np.asarray(ts.pool.obs))
+    np.testing.assert_array_equal(pools[0], pools[1])
+    np.testing.assert_array_equal(pools[2], pools[3])
+    assert not np.allclose(pools[1], pools[2])
+
+
 # --- The curriculum inside the loop ------------------------------------------
 
 
@@ -250,7 +283,9 @@ def test_reset_networks_at_the_switch_restarts_the_learner(algo):
 
 
 def test_resume_equals_an_uninterrupted_run(tmp_path):
-    exp = tiny(seeds=2, total_steps=600)
+    # Stopped after chunk 3 of a 4-chunk refill period: the pool and its index
+    # come back from the checkpoint.
+    exp = tiny(seeds=2, total_steps=600, reset_every=4)
     runner = runner_for(exp)
     full_ts, full_hist = train(exp, str(tmp_path / "full"), progress=False, tensorboard=False,
                                checkpoint_every=2, runner=runner)

@@ -50,7 +50,8 @@ noise_clip: 0.5            # TD3
 expl_noise_start: null     # TD3 exploration sigma, annealed linearly ...
 expl_noise_end: null       # ... to this value ...
 expl_noise_steps: null     # ... over these env steps (0: constant)
-reset_pool: null           # fresh initial states drawn per chunk (null: enough for one chunk)
+reset_pool: null           # fresh initial states per refill of the pool (null: enough for reset_every chunks)
+reset_every: null          # chunks between refills (null: the env family's; DM Control 10, others 1)
 
 # Running
 run_dir: runs/${env}/${now:%Y%m%d-%H%M%S}
