@@ -28,7 +28,8 @@ RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_eve
 # Keys added after runs were already written, with the behaviour those runs had
 # (a run dir without the key resumes as it was trained); other new keys take
 # today's default.
-WRITTEN_BEFORE = {"physics": "faithful", "reward_formulation": "outcome_outside"}
+WRITTEN_BEFORE = {"physics": "faithful", "reward_formulation": "outcome_outside",
+                  "reset_every": 1}
 
 
 class _Interrupt:
