@@ -91,8 +91,11 @@ def setup(env_name: str, runs: int, buffer_capacity: int, physics: str | None = 
 
 
 def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1_000_000,
-            physics: str | None = None, chunk_steps: int = 1000) -> dict:
-    exp, env, runner = setup(env_name, runs, buffer_capacity, physics, chunk_steps)
+            physics: str | None = None, chunk_steps: int = 1000,
+            reset_every: int | None = None) -> dict:
+    """``reset_every``: None = the env family's default."""
+    exp, env, runner = setup(env_name, runs, buffer_capacity, physics, chunk_steps,
+                             reset_every=reset_every)
     cfg, hp = exp.train, exp.hparams
     ts = runner.init(hp, exp.keys())
     phases = {"reset": reset_phase(cfg, env), "collect": collect_phase(cfg, env),
@@ -149,13 +152,16 @@ def main() -> None:
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
     p.add_argument("--physics", default=None,
                    help="DM Control solver: fast | faithful (default: the trainer's)")
+    p.add_argument("--reset-every", type=int, nargs="+", default=[None],
+                   help="chunks between refills of the reset pool (default: the env's)")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     results = []
     for env_name in args.env:
         for n in args.runs:
-            report.record(results, measure(env_name, n, args.repeats, args.buffer_capacity,
-                                           args.physics), args.out)
+            for every in args.reset_every:
+                report.record(results, measure(env_name, n, args.repeats, args.buffer_capacity,
+                                               args.physics, reset_every=every), args.out)
     print("\n" + report.table(results, [
         ("env", -18, "env", ""), ("N", 4, "runs", "d"), ("env ms", 9, "env_ms_per_step", ".3f"),
         ("reset ms", 9, "reset_ms_per_refill", ".1f"), ("every", 6, "reset_every", "d"),

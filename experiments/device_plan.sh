@@ -4,7 +4,7 @@
 #   bash experiments/device_plan.sh envs-fast "$OUT"      # issues 3, 4: every JAX env, batch 1/32/256/4096, physics=fast
 #   bash experiments/device_plan.sh envs-faithful "$OUT"  # issue 3: the twelve DM Control tasks, physics=faithful
 #   bash experiments/device_plan.sh walker "$OUT"         # issues 2, 6: walker-run N = 32, scan vs early-exit line search, a trace
-#   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, collect, learn and chunk timed apart at N = 1, 8, 64
+#   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64; cheetah reset_every 1 vs 10)
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
 # Measured so far: envs-fast (session 5). Owed, in this order: walker, envs-faithful,
 # phases, suite cheetah-run, suite mobile-robot.
@@ -51,9 +51,13 @@ case $stage in
     tail -18 "$out/envs_line_search.log" ;;
   phases)
     out=${1:?out}
-    timeout 560 python -m experiments.bench_phases --env walker-run --runs 1 8 64 --repeats 1 \
+    timeout 400 python -m experiments.bench_phases --env walker-run --runs 1 8 64 --repeats 1 \
       --out "$out/phases_walker.json" > "$out/phases_walker.log" 2>&1
-    echo "phases: rc=$?"; tail -6 "$out/phases_walker.log" ;;
+    echo "phases walker: rc=$?"
+    # the reset pool refilled every chunk (as before session 5) against every 10
+    timeout 170 python -m experiments.bench_phases --env cheetah-run --runs 1 --repeats 1 \
+      --reset-every 1 10 --out "$out/phases_cheetah.json" > "$out/phases_cheetah.log" 2>&1
+    echo "phases cheetah: rc=$?"; tail -6 "$out/phases_walker.log"; tail -4 "$out/phases_cheetah.log" ;;
   suite)
     env=${1:?env}; out=${2:?out}
     timeout 560 python -m experiments.bench_suite --env "$env" --runs 1 64 8 32 --chunks 1 \
