@@ -32,8 +32,8 @@ FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
     "dmc": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=2_000_000,
                 w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0,
                 # One batched reset per 10 chunks (11 starts per run): cheetah's
-                # reset settles for 200 physics steps, ~20 % of a chunk's
-                # collection on the GPU if drawn every chunk.
+                # reset settles for 200 physics steps, which on the GPU cost
+                # about the latency of 200 of a chunk's 1000 env steps.
                 reset_every=10),
     "mobile_robot": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=1_000_000,
                          w_target=0.5, expl_noise_start=0.9, expl_noise_end=0.1,
