@@ -8,7 +8,9 @@
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
 # Measured so far: envs-fast (session 5). Owed, in this order: walker, envs-faithful,
 # phases, suite cheetah-run, suite mobile-robot.
-# Each stage writes its results as it goes, so a cut stage keeps what it measured.
+# Each stage writes its results as it goes, so a cut stage keeps what it measured;
+# but a call the pool takes back returns nothing (twice in session 5, ~400 s each):
+# BATCHES="1 32" (then "256 4096") splits the env stages into shorter calls.
 set -u
 stage=${1:?stage}
 shift
@@ -20,14 +22,14 @@ case $stage in
   envs-fast)
     out=${1:?out}
     # shellcheck disable=SC2086
-    timeout 540 python -m experiments.bench_envs --env $dmc mobile-robot --batch 1 32 256 4096 \
+    timeout 540 python -m experiments.bench_envs --env $dmc mobile-robot --batch ${BATCHES:-1 32 256 4096} \
       --steps 100 --physics fast --compile-threads 16 --out "$out/envs_fast.json" \
       > "$out/envs_fast.log" 2>&1
     echo "bench_envs fast: rc=$?"; tail -60 "$out/envs_fast.log" | grep -v '^{' ;;
   envs-faithful)
     out=${1:?out}
     # shellcheck disable=SC2086
-    timeout 540 python -m experiments.bench_envs --env $dmc --batch 1 32 256 4096 \
+    timeout 540 python -m experiments.bench_envs --env $dmc --batch ${BATCHES:-1 32 256 4096} \
       --steps 100 --physics faithful --compile-threads 16 --out "$out/envs_faithful.json" \
       > "$out/envs_faithful.log" 2>&1
     echo "bench_envs faithful: rc=$?"; tail -55 "$out/envs_faithful.log" | grep -v '^{' ;;
