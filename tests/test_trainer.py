@@ -2,6 +2,7 @@
 and its ablations, and exact resume. Small networks and chunks, CPU."""
 
 import os
+import re
 
 import chex
 import jax
@@ -176,6 +177,17 @@ def test_each_compiled_function_is_traced_once():
     for c in range(5):  # 2 prefill chunks, then 3 training chunks
         ts, _ = runner.step(exp.hparams, ts, c)
     assert int(ts.step[0]) == 500
+
+
+def test_the_compiled_chunk_never_calls_the_host():
+    # The host sees chunk boundaries only: no callback (a stray jax.debug.print
+    # is one) and no infeed/outfeed inside the train program.
+    exp = tiny(total_steps=500)
+    runner = runner_for(exp)
+    hlo = runner.train.lower(exp.hparams, runner.init(exp.hparams, exp.keys())).compile().as_text()
+    targets = set(re.findall(r'custom_call_target="([^"]+)"', hlo))
+    assert not [t for t in targets if "callback" in t], targets
+    assert "infeed" not in hlo and "outfeed" not in hlo
 
 
 def test_reset_pool_is_refilled_every_reset_every_chunks():
