@@ -13,7 +13,8 @@ env step, auto-reset, buffer insert) and then makes ``grad_steps`` updates
 * ``collect``: the chunk's collection, from the trainer's own ``_collect``
   and ``buffer.insert`` with the chunk's keys;
 * ``learn``: the chunk's updates, the trainer's own ``_learn``;
-* ``chunk``: the whole chunk (``Runner.train``),
+* ``chunk``: the whole chunk (``Runner.train``), with the refill's share
+  when it refills every ``reset_every`` chunks,
 
 and times each (best of ``--repeats`` calls after a warm-up), per env step
 or per update. ``collect - env`` is what the agent adds to a step (the
@@ -125,11 +126,20 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
 
     names = ("env", "reset", "collect", "learn", "chunk")
     best = dict.fromkeys(names, float("inf"))
+    chunk_best = {True: float("inf"), False: float("inf")}  # by: did it refill the pool?
     for round_ in range(repeats + 1):
         for name in names:
+            refills = (int(ts.step[0]) // cfg.chunk_steps) % cfg.reset_every == 0
             ts, s = timed(name, ts)
             if round_:  # round 0 warms up
                 best[name] = min(best[name], s)
+                if name == "chunk":
+                    chunk_best[refills] = min(chunk_best[refills], s)
+    # A chunk's cost with one refill every reset_every chunks, from the best
+    # chunk without a refill (or with one, less the refill) plus its share.
+    share = best["reset"] / cfg.reset_every
+    best["chunk"] = (chunk_best[False] + share if chunk_best[False] < float("inf")
+                     else chunk_best[True] - best["reset"] + share)
     ms = {f"{n}_ms_per_step": round(1e3 * best[n] / cfg.chunk_steps, 4)
           for n in ("env", "collect", "chunk")}
     ms["learn_ms_per_update"] = round(1e3 * best["learn"] / cfg.grad_steps, 4)
