@@ -26,6 +26,20 @@ from rcjax.defaults import flat_defaults
 from rcjax.trainer import Runner
 
 
+def setup(env_name: str, runs: int, buffer_capacity: int, physics: str | None = None,
+          chunks_per_call: int = 1, **overrides):
+    """The experiment, its env and ``Runner`` at the paper's protocol with a
+    one-chunk prefill. ``physics`` applies to DM Control tasks only (None = the
+    trainer's default); ``overrides`` are further config keys."""
+    options = {"physics": physics} if physics and envs.family(env_name) == "dmc" else {}
+    settings = dict(env=env_name, seeds=runs, buffer_capacity=buffer_capacity, **options)
+    settings.update(overrides)
+    settings.setdefault("prefill_steps", settings.get("chunk_steps", 1000))
+    exp = resolve(flat_defaults(**settings))
+    env = envs.make(env_name, **exp.env_kwargs)
+    return exp, env, Runner(exp.train, env, chunks_per_call=chunks_per_call)
+
+
 def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: int,
             chunks_per_call: int, physics: str | None = None) -> dict:
     """``physics`` (DM Control tasks only; others ignore it): None = the trainer's default.
@@ -35,12 +49,8 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     seconds), so ``compile_s`` is the wall time of both; ``train_program``
     is XLA's memory analysis of the train program for all ``runs``.
     """
-    env_option = {"physics": physics} if physics and envs.family(env_name) == "dmc" else {}
-    exp = resolve(flat_defaults(env=env_name, algo=algo, seeds=runs, prefill_steps=1000,
-                                buffer_capacity=buffer_capacity, **env_option,
-                                total_steps=1000 * (1 + chunks_per_call * (chunks + 1))))
-    env = envs.make(env_name, **exp.env_kwargs)
-    runner = Runner(exp.train, env, chunks_per_call=chunks_per_call)
+    exp, env, runner = setup(env_name, runs, buffer_capacity, physics, chunks_per_call,
+                             algo=algo, total_steps=1000 * (1 + chunks_per_call * (chunks + 1)))
     t = time.perf_counter()
     ts = jax.block_until_ready(runner.init(exp.hparams, exp.keys()))
     init_s = time.perf_counter() - t

@@ -31,17 +31,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
-import envs
-from experiments import bench_envs, report
+from experiments import bench_agent_steps, bench_envs, report
 from rcjax import buffer as rb
 from rcjax import trainer
-from rcjax.config import resolve
-from rcjax.defaults import flat_defaults
-
-
-def _chunk_keys(ts):
-    # The same split as ``trainer.chunk``: k_pool, k_collect, k_learn, k_reinit, key.
-    return jax.random.split(ts.key, 5)
 
 
 def reset_phase(cfg: trainer.TrainConfig, env):
@@ -49,7 +41,7 @@ def reset_phase(cfg: trainer.TrainConfig, env):
     (a chunk makes one every ``reset_every`` chunks)."""
 
     def run(hp, ts):
-        k_pool, _, _, _, _ = _chunk_keys(ts)
+        k_pool, _, _, _, _ = trainer.chunk_keys(ts)
         return trainer.refill_pool(cfg, env, ts, k_pool, True)
 
     return run
@@ -59,7 +51,7 @@ def collect_phase(cfg: trainer.TrainConfig, env):
     """``(hp, ts) -> ts`` for one run: the chunk's collection and insert."""
 
     def run(hp, ts):
-        _, k_collect, _, _, _ = _chunk_keys(ts)
+        _, k_collect, _, _, _ = trainer.chunk_keys(ts)
         env_state, pool_index, episode, rows, _, _ = trainer._collect(cfg, env, hp, ts,
                                                                       k_collect, False)
         return ts.replace(env_state=env_state, pool_index=pool_index, episode=episode,
@@ -72,31 +64,20 @@ def learn_phase(cfg: trainer.TrainConfig):
     """``(hp, ts) -> ts`` for one run: the chunk's updates at the current ``w``."""
 
     def run(hp, ts):
-        _, _, k_learn, _, _ = _chunk_keys(ts)
+        _, _, k_learn, _, _ = trainer.chunk_keys(ts)
         agent, _ = trainer._learn(cfg, hp, ts.agent, ts.buffer, ts.curriculum.w, k_learn)
         return ts.replace(agent=agent)
 
     return run
 
 
-def setup(env_name: str, runs: int, buffer_capacity: int, physics: str | None = None,
-          chunk_steps: int = 1000, **overrides):
-    """The experiment, its env and ``Runner`` at the paper's protocol (one
-    1-chunk prefill), as ``bench_agent_steps`` builds them."""
-    options = {"physics": physics} if physics and envs.family(env_name) == "dmc" else {}
-    exp = resolve(flat_defaults(env=env_name, seeds=runs, chunk_steps=chunk_steps,
-                                prefill_steps=chunk_steps, buffer_capacity=buffer_capacity,
-                                total_steps=10 * chunk_steps, **options, **overrides))
-    env = envs.make(env_name, **exp.env_kwargs)
-    return exp, env, trainer.Runner(exp.train, env)
-
-
 def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1_000_000,
             physics: str | None = None, chunk_steps: int = 1000,
             reset_every: int | None = None) -> dict:
     """``reset_every``: None = the env family's default."""
-    exp, env, runner = setup(env_name, runs, buffer_capacity, physics, chunk_steps,
-                             reset_every=reset_every)
+    exp, env, runner = bench_agent_steps.setup(env_name, runs, buffer_capacity, physics,
+                                               chunk_steps=chunk_steps, reset_every=reset_every,
+                                               total_steps=10 * chunk_steps)
     cfg, hp = exp.train, exp.hparams
     ts = runner.init(hp, exp.keys())
     phases = {"reset": reset_phase(cfg, env), "collect": collect_phase(cfg, env),
@@ -129,7 +110,8 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
     chunk_best = {True: float("inf"), False: float("inf")}  # by: did it refill the pool?
     for round_ in range(repeats + 1):
         for name in names:
-            refills = (int(ts.step[0]) // cfg.chunk_steps) % cfg.reset_every == 0
+            refills = name == "chunk" and (int(ts.step[0]) // cfg.chunk_steps
+                                           % cfg.reset_every == 0)
             ts, s = timed(name, ts)
             if round_:  # round 0 warms up
                 best[name] = min(best[name], s)

@@ -248,6 +248,11 @@ def refill_pool(cfg: TrainConfig, env: Env, ts: TrainState, key, refill) -> Trai
     return ts.replace(pool=pool, pool_index=index)
 
 
+def chunk_keys(ts: TrainState) -> jax.Array:
+    """A chunk's keys, from its state: pool, collect, learn, re-init, next."""
+    return jax.random.split(ts.key, 5)
+
+
 def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: bool = False,
           refill=True):
     """One chunk of Algorithm 1 for one run: ``(ts, hp) -> (ts, metrics)``.
@@ -257,7 +262,7 @@ def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: b
     draws a new pool of initial states first (``refill_pool``).
     """
     algo = ALGORITHMS[cfg.algo]
-    k_pool, k_collect, k_learn, k_reinit, key = jax.random.split(ts.key, 5)
+    k_pool, k_collect, k_learn, k_reinit, key = chunk_keys(ts)
     ts = refill_pool(cfg, env, ts, k_pool, refill)
 
     env_state, pool_index, episode, rows, per_step, ended = _collect(

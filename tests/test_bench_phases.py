@@ -1,16 +1,17 @@
-"""experiments.bench_phases times the trainer's own work: its collect and
-learn phases, run one after the other, give the chunk's buffer and agent."""
+"""experiments.bench_phases times the trainer's own work: its reset, collect
+and learn phases, run one after the other, give the chunk's pool, buffer and
+agent."""
 
 import chex
 import jax
 
-from experiments import bench_phases
+from experiments import bench_agent_steps, bench_phases
 from rcjax import trainer
 
 
 def test_phases_compose_to_the_trainers_chunk():
-    exp, env, runner = bench_phases.setup("pendulum-swingup", 2, buffer_capacity=256,
-                                          chunk_steps=32, batch_size=16)
+    exp, env, runner = bench_agent_steps.setup("pendulum-swingup", 2, buffer_capacity=256,
+                                               chunk_steps=32, batch_size=16, total_steps=320)
     cfg, hp = exp.train, exp.hparams
     ts = jax.block_until_ready(runner.prefill(hp, runner.init(hp, exp.keys()))[0])
     reset = jax.jit(jax.vmap(bench_phases.reset_phase(cfg, env)))
