@@ -41,8 +41,10 @@ def setup(env_name: str, runs: int, buffer_capacity: int, physics: str | None = 
 
 
 def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: int,
-            chunks_per_call: int, physics: str | None = None) -> dict:
-    """``physics`` (DM Control tasks only; others ignore it): None = the trainer's default.
+            chunks_per_call: int, physics: str | None = None,
+            matmul_dtype: str = "float32") -> dict:
+    """``physics`` (DM Control tasks only; others ignore it): None = the trainer's default;
+    ``matmul_dtype``: the networks' compute dtype (float32 | bfloat16).
 
     The prefill and train programs are compiled ahead of time in two threads
     (XLA compiles without the GIL; on the GPU each MJX program takes tens of
@@ -50,7 +52,8 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     is XLA's memory analysis of the train program for all ``runs``.
     """
     exp, env, runner = setup(env_name, runs, buffer_capacity, physics, chunks_per_call,
-                             algo=algo, total_steps=1000 * (1 + chunks_per_call * (chunks + 1)))
+                             algo=algo, matmul_dtype=matmul_dtype,
+                             total_steps=1000 * (1 + chunks_per_call * (chunks + 1)))
     t = time.perf_counter()
     ts = jax.block_until_ready(runner.init(exp.hparams, exp.keys()))
     init_s = time.perf_counter() - t
@@ -72,6 +75,7 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     mem = train.memory_analysis()
     return {
         "env": env_name, "physics": exp.env_kwargs.get("physics"), "algo": algo, "runs": runs,
+        "matmul_dtype": matmul_dtype,
         "batch_size": exp.train.batch_size,
         "chunk_steps": exp.train.chunk_steps, "chunks_per_call": chunks_per_call,
         "timed_chunks": chunks * chunks_per_call, "buffer_capacity": buffer_capacity,
@@ -107,21 +111,24 @@ def main() -> None:
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
     p.add_argument("--physics", default=None,
                    help="DM Control solver: fast | faithful (default: the trainer's)")
+    p.add_argument("--matmul-dtype", nargs="+", default=["float32"],
+                   help="the networks' compute dtype(s): float32 | bfloat16")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]
     results = []
     for env_name in args.env:
         for n in args.runs:
-            r = measure(env_name, n, args.algo, args.chunks, args.buffer_capacity,
-                        args.chunks_per_call, args.physics)
-            r["device"] = getattr(device, "device_kind", device.platform)
-            r["jax"] = jax.__version__
-            report.record(results, r, args.out)
+            for dtype in args.matmul_dtype:
+                r = measure(env_name, n, args.algo, args.chunks, args.buffer_capacity,
+                            args.chunks_per_call, args.physics, dtype)
+                r["device"] = getattr(device, "device_kind", device.platform)
+                r["jax"] = jax.__version__
+                report.record(results, r, args.out)
     print("\n" + report.table(results, [
         ("env", -18, "env", ""), ("algo", -5, "algo", ""), ("N", 4, "runs", "d"),
-        ("batch", 6, "batch_size", "d"), ("compile s", 10, "compile_s", ".1f"),
-        ("agent-steps/s", 15, "agent_steps_per_s", ".0f"),
+        ("batch", 6, "batch_size", "d"), ("dtype", -9, "matmul_dtype", ""),
+        ("compile s", 10, "compile_s", ".1f"), ("agent-steps/s", 15, "agent_steps_per_s", ".0f"),
         ("per run", 10, "agent_steps_per_s_per_run", ".0f"),
         ("MiB/run", 9, "state_mib_per_run", ".0f"), ("device", -24, "device", "")]))
 

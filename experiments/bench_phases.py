@@ -73,10 +73,11 @@ def learn_phase(cfg: trainer.TrainConfig):
 
 def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1_000_000,
             physics: str | None = None, chunk_steps: int = 1000,
-            reset_every: int | None = None) -> dict:
+            reset_every: int | None = None, matmul_dtype: str = "float32") -> dict:
     """``reset_every``: None = the env family's default."""
     exp, env, runner = bench_agent_steps.setup(env_name, runs, buffer_capacity, physics,
                                                chunk_steps=chunk_steps, reset_every=reset_every,
+                                               matmul_dtype=matmul_dtype,
                                                total_steps=10 * chunk_steps)
     cfg, hp = exp.train, exp.hparams
     ts = runner.init(hp, exp.keys())
@@ -131,6 +132,7 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
             "algo": cfg.algo, "batch_size": cfg.batch_size, "chunk_steps": cfg.chunk_steps,
             "grad_steps": cfg.grad_steps, "buffer_capacity": buffer_capacity,
             "reset_pool": cfg.reset_pool, "reset_every": cfg.reset_every,
+            "matmul_dtype": cfg.agent.matmul_dtype,
             "repeats": repeats, "compile_s": round(compile_s, 2), **ms,
             "agent_steps_per_s": round(runs * cfg.chunk_steps / best["chunk"], 1),
             "device": getattr(device, "device_kind", device.platform)}
@@ -146,17 +148,22 @@ def main() -> None:
                    help="DM Control solver: fast | faithful (default: the trainer's)")
     p.add_argument("--reset-every", type=int, nargs="+", default=[None],
                    help="chunks between refills of the reset pool (default: the env's)")
+    p.add_argument("--matmul-dtype", nargs="+", default=["float32"],
+                   help="the networks' compute dtype(s): float32 | bfloat16")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     results = []
     for env_name in args.env:
         for n in args.runs:
             for every in args.reset_every:
-                report.record(results, measure(env_name, n, args.repeats, args.buffer_capacity,
-                                               args.physics, reset_every=every), args.out)
+                for dtype in args.matmul_dtype:
+                    report.record(results, measure(
+                        env_name, n, args.repeats, args.buffer_capacity, args.physics,
+                        reset_every=every, matmul_dtype=dtype), args.out)
     print("\n" + report.table(results, [
         ("env", -18, "env", ""), ("N", 4, "runs", "d"), ("env ms", 9, "env_ms_per_step", ".3f"),
         ("reset ms", 9, "reset_ms_per_refill", ".1f"), ("every", 6, "reset_every", "d"),
+        ("dtype", -9, "matmul_dtype", ""),
         ("collect ms", 12, "collect_ms_per_step", ".3f"),
         ("learn ms", 10, "learn_ms_per_update", ".3f"),
         ("chunk ms", 10, "chunk_ms_per_step", ".3f"),

@@ -56,6 +56,7 @@ CHOICES = {
     "switch": ("fixed", "actor_fit", "base_reward", "convergence"),
     "anneal": ("step", "linear", "cosine"),
     "physics": ("faithful", "fast"),  # envs.dmc.base.PHYSICS
+    "matmul_dtype": ("float32", "bfloat16"),  # rcjax.networks.MATMUL_DTYPES
     "reward_formulation": ("outcome_outside", "outcome_in_base"),  # envs.mobile_robot.rewards
 }
 
@@ -73,7 +74,8 @@ LEAVES = sorted(set(AGENT_LEAVES["sac"]) | set(AGENT_LEAVES["td3"]) | set(CURRIC
 
 # Everything else the CLI takes (one value each).
 STATIC_KEYS = [
-    "env", "algo", "curriculum", "switch", "anneal", "hidden", "policy_delay", "smooth_window",
+    "env", "algo", "curriculum", "switch", "anneal", "hidden", "matmul_dtype", "policy_delay",
+    "smooth_window",
     "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity", "chunk_steps",
     "replay_ratio", "prefill_steps", "reset_pool", "reset_every", "reset_buffer",
     "reset_networks",
@@ -191,11 +193,12 @@ def resolve(flat: dict) -> Experiment:
     if isinstance(hidden, int):
         hidden = [hidden]
     hidden = tuple(_int("hidden", h, 1) for h in hidden)
+    matmul_dtype = _one_of("matmul_dtype", s["matmul_dtype"])
     if algo == "sac":
-        agent_cfg = sac.SACConfig(hidden=hidden)
+        agent_cfg = sac.SACConfig(hidden=hidden, matmul_dtype=matmul_dtype)
     else:
-        agent_cfg = td3.TD3Config(hidden=hidden, policy_delay=_int("policy_delay",
-                                                                   s["policy_delay"], 1))
+        agent_cfg = td3.TD3Config(hidden=hidden, matmul_dtype=matmul_dtype,
+                                  policy_delay=_int("policy_delay", s["policy_delay"], 1))
     try:
         cur_cfg = curriculum.CurriculumConfig(
             mode=s["curriculum"], switch=s["switch"], schedule=s["anneal"],

@@ -1,13 +1,16 @@
 """Actor and critic networks (paper appendix "Experimental Setup": 2 x 256 ReLU).
 
 Flax linen modules plus the tanh-Gaussian helpers SAC needs. All modules accept
-any leading batch shape.
+any leading batch shape. ``dtype`` is the layers' compute dtype (``None``:
+float32, the parameters' own; ``jnp.bfloat16`` for bf16 matmuls, issue 6):
+parameters stay float32 and every module returns float32.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -24,12 +27,14 @@ class MLP(nn.Module):
 
     hidden: Sequence[int]
     out: int
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for width in self.hidden:
-            x = nn.relu(nn.Dense(width)(x))
-        return nn.Dense(self.out)(x)
+            x = nn.relu(nn.Dense(width, dtype=self.dtype)(x))
+        # The losses, log-probs and targets are float32 whatever the matmuls.
+        return nn.Dense(self.out, dtype=self.dtype)(x).astype(jnp.float32)
 
 
 class TwinCritic(nn.Module):
@@ -40,6 +45,7 @@ class TwinCritic(nn.Module):
     """
 
     hidden: Sequence[int]
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
@@ -52,7 +58,7 @@ class TwinCritic(nn.Module):
             out_axes=-1,
             axis_size=2,
         )
-        return ensemble(self.hidden, 1)(x)[..., 0, :]
+        return ensemble(self.hidden, 1, self.dtype)(x)[..., 0, :]
 
 
 class GaussianActor(nn.Module):
@@ -65,10 +71,11 @@ class GaussianActor(nn.Module):
 
     hidden: Sequence[int]
     action_size: int
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = MLP(self.hidden, 2 * self.action_size)(obs)
+        out = MLP(self.hidden, 2 * self.action_size, self.dtype)(obs)
         mean, raw = jnp.split(out, 2, axis=-1)
         return mean, squash_log_std(raw)
 
@@ -78,10 +85,19 @@ class DeterministicActor(nn.Module):
 
     hidden: Sequence[int]
     action_size: int
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return jnp.tanh(MLP(self.hidden, self.action_size)(obs))
+        return jnp.tanh(MLP(self.hidden, self.action_size, self.dtype)(obs))
+
+
+MATMUL_DTYPES = {"float32": None, "bfloat16": jnp.bfloat16}
+
+
+def compute_dtype(matmul_dtype: str):
+    """The layers' ``dtype`` for a config's ``matmul_dtype`` name."""
+    return MATMUL_DTYPES[matmul_dtype]
 
 
 def squash_log_std(raw: jax.Array) -> jax.Array:

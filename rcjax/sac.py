@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rcjax.networks import GaussianActor, TwinCritic, polyak, sample_tanh_gaussian
+from rcjax.networks import GaussianActor, TwinCritic, compute_dtype, polyak, sample_tanh_gaussian
 from rcjax.types import Batch
 
 STEPS_PER_UPDATE = 1  # gradient steps performed by one call of `update`
@@ -32,6 +32,7 @@ class SACConfig:
     """Static (shape-defining) settings."""
 
     hidden: tuple[int, ...] = (256, 256)
+    matmul_dtype: str = "float32"  # or "bfloat16": the layers' compute dtype (params float32)
 
 
 @struct.dataclass
@@ -64,11 +65,11 @@ def steps_per_update(cfg: SACConfig) -> int:
 
 
 def _actor(cfg: SACConfig, action_size: int) -> GaussianActor:
-    return GaussianActor(cfg.hidden, action_size)
+    return GaussianActor(cfg.hidden, action_size, compute_dtype(cfg.matmul_dtype))
 
 
 def _critic(cfg: SACConfig) -> TwinCritic:
-    return TwinCritic(cfg.hidden)
+    return TwinCritic(cfg.hidden, compute_dtype(cfg.matmul_dtype))
 
 
 def _optimisers(hp: SACParams):

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rcjax.networks import DeterministicActor, TwinCritic, polyak
+from rcjax.networks import DeterministicActor, TwinCritic, compute_dtype, polyak
 from rcjax.types import Batch
 
 
@@ -29,6 +29,7 @@ class TD3Config:
     """Static (shape-defining) settings."""
 
     hidden: tuple[int, ...] = (256, 256)
+    matmul_dtype: str = "float32"  # or "bfloat16": the layers' compute dtype (params float32)
     policy_delay: int = 2
 
 
@@ -63,11 +64,11 @@ def steps_per_update(cfg: TD3Config) -> int:
 
 
 def _actor(cfg: TD3Config, action_size: int) -> DeterministicActor:
-    return DeterministicActor(cfg.hidden, action_size)
+    return DeterministicActor(cfg.hidden, action_size, compute_dtype(cfg.matmul_dtype))
 
 
 def _critic(cfg: TD3Config) -> TwinCritic:
-    return TwinCritic(cfg.hidden)
+    return TwinCritic(cfg.hidden, compute_dtype(cfg.matmul_dtype))
 
 
 def _optimisers(hp: TD3Params):

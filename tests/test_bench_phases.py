@@ -32,8 +32,9 @@ def test_phases_compose_to_the_trainers_chunk():
 
 def test_measure_reports_each_phase():
     r = bench_phases.measure("probe-action", 2, repeats=1, buffer_capacity=256,
-                             chunk_steps=32)
+                             chunk_steps=32, matmul_dtype="bfloat16")
     for k in ("env_ms_per_step", "reset_ms_per_refill", "collect_ms_per_step",
               "learn_ms_per_update", "chunk_ms_per_step"):
         assert r[k] > 0, k
     assert (r["runs"], r["chunk_steps"], r["grad_steps"]) == (2, 32, 32)
+    assert r["matmul_dtype"] == "bfloat16"

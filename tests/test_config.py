@@ -103,6 +103,8 @@ def test_the_config_is_not_mutated():
     (dict(prefill_steps=500), "prefill_steps=500 must be a multiple of chunk_steps=1000"),
     (dict(bogus=1), "unknown key 'bogus'; allowed keys: "),
     (dict(physics="quick"), "physics='quick' is not allowed; choose one of: faithful, fast"),
+    (dict(matmul_dtype="float16"),
+     "matmul_dtype='float16' is not allowed; choose one of: float32, bfloat16"),
     (dict(env="mobile-robot", physics="faithful"),
      "physics='faithful' applies to the DM Control tasks only"),
     (dict(reward_formulation="outcome_in_base"),

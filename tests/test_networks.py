@@ -49,6 +49,35 @@ def test_actors_bounds():
     np.testing.assert_allclose(nets.squash_log_std(raw), [-5.0, -1.5, 2.0], atol=1e-6)
 
 
+def test_bf16_layers_keep_float32_parameters_and_outputs():
+    # matmul_dtype=bfloat16 (issue 6): the same float32 parameters, computed in
+    # bf16 (so close to, but not equal to, float32), returned as float32.
+    x = jax.random.normal(jax.random.key(0), (64, 17))
+    a = jnp.ones((64, 6))
+    bf16 = nets.compute_dtype("bfloat16")
+    assert nets.compute_dtype("float32") is None
+    cases = [(nets.MLP((64, 64), 6), nets.MLP((64, 64), 6, bf16), (x,)),
+             (nets.TwinCritic((64, 64)), nets.TwinCritic((64, 64), bf16), (x, a)),
+             (nets.GaussianActor((64, 64), 6), nets.GaussianActor((64, 64), 6, bf16), (x,)),
+             (nets.DeterministicActor((64, 64), 6), nets.DeterministicActor((64, 64), 6, bf16),
+              (x,))]
+    for f32, low, args in cases:
+        params = f32.init(jax.random.key(1), *args)
+        same = low.init(jax.random.key(1), *args)
+        for p32, p16 in zip(jax.tree.leaves(params), jax.tree.leaves(same)):
+            assert p16.dtype == jnp.float32
+            np.testing.assert_array_equal(p32, p16)
+        for y32, y16 in zip(jax.tree.leaves(f32.apply(params, *args)),
+                            jax.tree.leaves(low.apply(params, *args))):
+            assert y16.dtype == jnp.float32
+            err = float(jnp.max(jnp.abs(y32 - y16)))
+            assert 0.0 < err < 2e-2 * max(1.0, float(jnp.max(jnp.abs(y32))))
+        grads = jax.grad(lambda p, m=low, args=args: sum(
+            jnp.sum(y) for y in jax.tree.leaves(m.apply(p, *args))))(params)
+        assert all(g.dtype == jnp.float32 for g in jax.tree.leaves(grads))
+        assert "bf16" in jax.jit(low.apply).lower(params, *args).as_text()
+
+
 def _np_log_prob(mean, log_std, u):
     std = np.exp(log_std)
     gauss = -0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)

@@ -14,7 +14,7 @@ import envs
 from rcjax import sac, td3
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
-from rcjax.networks import TwinCritic
+from rcjax.networks import TwinCritic, compute_dtype
 from rcjax.train import train
 from rcjax.trainer import Runner
 
@@ -55,7 +55,8 @@ def run(exp, chunks=None):
 def q_values(exp, ts, obs, action, run=0):
     """Both critics' Q at (obs, action) for run ``run``."""
     agent = jax.tree.map(lambda x: x[run], ts.agent)
-    return TwinCritic(exp.train.agent.hidden).apply(agent.critic_params,
+    cfg = exp.train.agent
+    return TwinCritic(cfg.hidden, compute_dtype(cfg.matmul_dtype)).apply(agent.critic_params,
                                                     jnp.asarray(obs, jnp.float32),
                         jnp.asarray(action, jnp.float32))
 
@@ -115,6 +116,30 @@ def test_probe_truncation_bootstraps(algo):
                      **PROBE_STEPS))
     np.testing.assert_allclose(np.asarray(q_values(exp, ts, [[0.0]], [[0.1]])).min(), 1.0,
                                atol=0.08)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+@pytest.mark.parametrize("probe", ["probe-action", "probe-two-step"])
+def test_bf16_matmuls_leave_the_learning_curve_unchanged(algo, probe):
+    # matmul_dtype=bfloat16 (issue 6) against float32 from the same seed: the
+    # per-chunk reward and mean Q follow the same curve, and Q still converges
+    # to the closed-form value (two-step: Q(0) = gamma, Q(1) = 1).
+    settings = (dict(w_target=0.25, alpha_init=1e-3) if probe == "probe-action" else
+                dict(gamma=0.8, alpha_init=1e-4, w_target=0.0))
+    curves = {}
+    for dtype in ("float32", "bfloat16"):
+        exp = tiny(env=probe, algo=algo, matmul_dtype=dtype, **settings, **PROBE_STEPS)
+        ts, m = run(exp)
+        curves[dtype] = {k: m[k][exp.train.prefill_steps // exp.train.chunk_steps:, 0]
+                         for k in ("r_base", "q_mean")}
+    for k in ("r_base", "q_mean"):
+        assert np.all(np.isfinite(curves["bfloat16"][k]))
+        np.testing.assert_allclose(curves["bfloat16"][k], curves["float32"][k], atol=0.02)
+    if probe == "probe-two-step":
+        q = np.asarray(q_values(exp, ts, [[0.0], [1.0]], [[0.3], [0.3]]))
+        np.testing.assert_allclose(q.min(axis=-1), [0.8, 1.0], atol=0.08)
+    else:
+        assert curves["bfloat16"]["r_base"][-1] > 0.9  # the actor found a = 1
 
 
 # --- Determinism, seeds, vmapped sweeps --------------------------------------

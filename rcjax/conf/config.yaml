@@ -33,6 +33,7 @@ reset_networks: false
 
 # Learner (paper appendix)
 hidden: [256, 256]
+matmul_dtype: float32      # float32 | bfloat16: the networks' compute dtype (params, losses and buffer stay float32)
 batch_size: null
 buffer_capacity: 1000000
 replay_ratio: null         # gradient steps per env step
