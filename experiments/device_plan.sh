@@ -3,11 +3,14 @@
 # device call (start the command with `source .whl/install.sh && `):
 #   bash experiments/device_plan.sh envs-fast "$OUT"      # issues 3, 4: every JAX env, batch 1/32/256/4096, physics=fast
 #   bash experiments/device_plan.sh envs-faithful "$OUT"  # issue 3: the twelve DM Control tasks, physics=faithful
+#   bash experiments/device_plan.sh walker32 "$OUT"       # issue 2: walker-run N = 32 alone (~150 s)
 #   bash experiments/device_plan.sh walker "$OUT"         # issues 2, 6: walker-run N = 32, scan vs early-exit line search, a trace
+#   bash experiments/device_plan.sh bf16 "$OUT"           # issue 6: walker-run N = 64 phases, matmul_dtype float32 vs bfloat16
 #   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64; cheetah reset_every 1 vs 10)
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
-# Measured so far: envs-fast (session 5). Owed, in this order: walker, envs-faithful,
-# phases, suite cheetah-run, suite mobile-robot.
+# Measured so far: envs-fast (session 5; session 6 got no machine). Owed, in this
+# order: walker32, envs-faithful (BATCHES="1 32", then "256 4096"), bf16, phases,
+# walker (the rest of it), suite cheetah-run, suite mobile-robot.
 # Each stage writes its results as it goes, so a cut stage keeps what it measured;
 # but a call the pool takes back returns nothing (twice in session 5, ~400 s each):
 # BATCHES="1 32" (then "256 4096") splits the env stages into shorter calls.
@@ -33,6 +36,17 @@ case $stage in
       --steps 100 --physics faithful --compile-threads 16 --out "$out/envs_faithful.json" \
       > "$out/envs_faithful.log" 2>&1
     echo "bench_envs faithful: rc=$?"; tail -55 "$out/envs_faithful.log" | grep -v '^{' ;;
+  walker32)
+    out=${1:?out}
+    timeout 200 python -m experiments.bench_suite --env walker-run --runs 32 --chunks 1 \
+      --no-brax --out "$out/suite_walker_n32.jsonl" > "$out/suite_walker_n32.log" 2>&1
+    echo "suite N=32: rc=$?"; grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400 ;;
+  bf16)
+    out=${1:?out}
+    timeout 300 python -m experiments.bench_phases --env walker-run --runs 64 --repeats 1 \
+      --matmul-dtype float32 bfloat16 --out "$out/phases_walker_bf16.json" \
+      > "$out/phases_walker_bf16.log" 2>&1
+    echo "phases bf16: rc=$?"; tail -5 "$out/phases_walker_bf16.log" ;;
   walker)
     out=${1:?out}
     timeout 200 python -m experiments.bench_suite --env walker-run --runs 32 --chunks 1 \
@@ -65,5 +79,5 @@ case $stage in
     timeout 560 python -m experiments.bench_suite --env "$env" --runs 1 64 8 32 --chunks 1 \
       --brax-steps 2000 --out "$out/suite_$env.jsonl" > "$out/suite_$env.log" 2>&1
     echo "suite $env: rc=$?"; tail -12 "$out/suite_$env.log" | grep -v '^{' ;;
-  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker, phases, suite" >&2; exit 2 ;;
+  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker32, walker, bf16, phases, suite" >&2; exit 2 ;;
 esac
