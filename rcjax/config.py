@@ -75,8 +75,8 @@ LEAVES = sorted(set(AGENT_LEAVES["sac"]) | set(AGENT_LEAVES["td3"]) | set(CURRIC
 # Everything else the CLI takes (one value each).
 STATIC_KEYS = [
     "env", "algo", "curriculum", "switch", "anneal", "hidden", "matmul_dtype", "policy_delay",
-    "smooth_window",
-    "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity", "chunk_steps",
+    "smooth_window", "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity",
+    "chunk_steps",
     "replay_ratio", "prefill_steps", "reset_pool", "reset_every", "reset_buffer",
     "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
