@@ -8,9 +8,9 @@
 #   bash experiments/device_plan.sh bf16 "$OUT"           # issue 6: walker-run N = 64 phases, matmul_dtype float32 vs bfloat16
 #   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64; cheetah reset_every 1 vs 10)
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
-# Measured so far: envs-fast (session 5; session 6 got no machine). Owed, in this
-# order: walker32, envs-faithful (BATCHES="1 32", then "256 4096"), bf16, phases,
-# walker (the rest of it), suite cheetah-run, suite mobile-robot.
+# Measured so far: envs-fast (session 5), walker32 (session 6). Owed, in this order:
+# envs-faithful (BATCHES="1 32", then "256 4096"), bf16, phases, walker (its trace
+# and line-search parts), suite cheetah-run, suite mobile-robot.
 # Each stage writes its results as it goes, so a cut stage keeps what it measured;
 # but a call the pool takes back returns nothing (twice in session 5, ~400 s each):
 # BATCHES="1 32" (then "256 4096") splits the env stages into shorter calls.
