@@ -4,13 +4,13 @@
 #   bash experiments/device_plan.sh envs-fast "$OUT"      # issues 3, 4: every JAX env, batch 1/32/256/4096, physics=fast
 #   bash experiments/device_plan.sh envs-faithful "$OUT"  # issue 3: the twelve DM Control tasks, physics=faithful
 #   bash experiments/device_plan.sh walker32 "$OUT"       # issue 2: walker-run N = 32 alone (~150 s)
-#   bash experiments/device_plan.sh walker "$OUT"         # issues 2, 6: walker-run N = 32, scan vs early-exit line search, a trace
+#   bash experiments/device_plan.sh walker "$OUT"         # issue 6: walker-run traces at batch 1 and 64, scan vs early-exit line search
 #   bash experiments/device_plan.sh bf16 "$OUT"           # issue 6: walker-run N = 64 phases, matmul_dtype float32 vs bfloat16
 #   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64; cheetah reset_every 1 vs 10)
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
 # Measured so far: envs-fast (session 5), walker32 (session 6). Owed, in this order:
-# envs-faithful (BATCHES="1 32", then "256 4096"), bf16, phases, walker (its trace
-# and line-search parts), suite cheetah-run, suite mobile-robot.
+# envs-faithful (BATCHES="1 32", then "256 4096"), bf16, phases, walker, suite
+# cheetah-run, suite mobile-robot.
 # Each stage writes its results as it goes, so a cut stage keeps what it measured;
 # but a call the pool takes back returns nothing (twice in session 5, ~400 s each):
 # BATCHES="1 32" (then "256 4096") splits the env stages into shorter calls.
@@ -49,9 +49,6 @@ case $stage in
     echo "phases bf16: rc=$?"; tail -5 "$out/phases_walker_bf16.log" ;;
   walker)
     out=${1:?out}
-    timeout 200 python -m experiments.bench_suite --env walker-run --runs 32 --chunks 1 \
-      --no-brax --out "$out/suite_walker_n32.jsonl" > "$out/suite_walker_n32.log" 2>&1
-    echo "suite N=32: rc=$?"
     for b in 1 64; do  # where a step's time goes, alone and vmapped
       mkdir -p "$out/profile_b$b"
       timeout 100 python -m experiments.profile_step --what env --env walker-run --batch $b \
@@ -63,7 +60,6 @@ case $stage in
       --steps 100 --physics faithful fast --line-search scan early_exit --compile-threads 16 \
       --out "$out/envs_line_search.json" > "$out/envs_line_search.log" 2>&1
     echo "line search: rc=$?"
-    grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400
     tail -18 "$out/envs_line_search.log" ;;
   phases)
     out=${1:?out}

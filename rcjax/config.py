@@ -20,6 +20,7 @@ import numpy as np
 import envs
 from rcjax import curriculum, sac, td3
 from rcjax.defaults import flat_defaults
+from rcjax.networks import MATMUL_DTYPES
 from rcjax.trainer import HParams, TrainConfig, default_reset_pool
 
 
@@ -56,7 +57,7 @@ CHOICES = {
     "switch": ("fixed", "actor_fit", "base_reward", "convergence"),
     "anneal": ("step", "linear", "cosine"),
     "physics": ("faithful", "fast"),  # envs.dmc.base.PHYSICS
-    "matmul_dtype": ("float32", "bfloat16"),  # rcjax.networks.MATMUL_DTYPES
+    "matmul_dtype": tuple(MATMUL_DTYPES),
     "reward_formulation": ("outcome_outside", "outcome_in_base"),  # envs.mobile_robot.rewards
 }
 

@@ -14,7 +14,6 @@ import envs
 from rcjax import sac, td3
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
-from rcjax.networks import TwinCritic, compute_dtype
 from rcjax.train import train
 from rcjax.trainer import Runner
 
@@ -55,9 +54,8 @@ def run(exp, chunks=None):
 def q_values(exp, ts, obs, action, run=0):
     """Both critics' Q at (obs, action) for run ``run``."""
     agent = jax.tree.map(lambda x: x[run], ts.agent)
-    cfg = exp.train.agent
-    return TwinCritic(cfg.hidden, compute_dtype(cfg.matmul_dtype)).apply(agent.critic_params,
-                                                    jnp.asarray(obs, jnp.float32),
+    critic = ALGOS[exp.train.algo]._critic(exp.train.agent)  # the algorithm's own network
+    return critic.apply(agent.critic_params, jnp.asarray(obs, jnp.float32),
                         jnp.asarray(action, jnp.float32))
 
 
