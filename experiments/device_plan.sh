@@ -6,14 +6,18 @@
 #   bash experiments/device_plan.sh walker32 "$OUT"       # issue 2: walker-run N = 32 alone (~150 s)
 #   bash experiments/device_plan.sh walker "$OUT"         # issue 6: walker-run traces at batch 1 and 64, scan vs early-exit line search
 #   bash experiments/device_plan.sh bf16 "$OUT"           # issue 6: walker-run N = 64 phases, matmul_dtype float32 vs bfloat16
-#   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64; cheetah reset_every 1 vs 10)
+#   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64)
+#   bash experiments/device_plan.sh phases-cheetah "$OUT" # issue 6: the same, cheetah-run N = 1, reset_every 1 vs 10
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
-# Measured so far: envs-fast (session 5), walker32 (session 6). Owed, in this order:
-# envs-faithful (BATCHES="1 32", then "256 4096"), bf16, phases, walker, suite
-# cheetah-run, suite mobile-robot.
-# Each stage writes its results as it goes, so a cut stage keeps what it measured;
-# but a call the pool takes back returns nothing (twice in session 5, ~400 s each):
-# BATCHES="1 32" (then "256 4096") splits the env stages into shorter calls.
+# Measured so far: envs-fast (session 5), walker32 (session 6), envs-faithful
+# (session 7, H200). Owed, in this order (a call of ~300 s at most each, as a
+# call the pool takes back returns nothing: twice in session 5, once in 7):
+#   RUNS="1 64" phases (~300 s), bf16 (~300 s), RUNS=8 phases, phases-cheetah,
+#   walker, RUNS=1 suite cheetah-run (with Brax), BRAX=0 RUNS="64 8 32" suite
+#   cheetah-run, and the same two for mobile-robot.
+# Each stage writes its results as it goes, so a cut stage keeps what it measured.
+# BATCHES (env stages) and RUNS (phases, suite) split a stage into shorter calls;
+# BRAX=0 leaves Brax out of a suite call.
 set -u
 stage=${1:?stage}
 shift
@@ -63,17 +67,22 @@ case $stage in
     tail -18 "$out/envs_line_search.log" ;;
   phases)
     out=${1:?out}
-    timeout 400 python -m experiments.bench_phases --env walker-run --runs 1 8 64 --repeats 1 \
+    # shellcheck disable=SC2086
+    timeout 400 python -m experiments.bench_phases --env walker-run --runs ${RUNS:-1 8 64} --repeats 1 \
       --out "$out/phases_walker.json" > "$out/phases_walker.log" 2>&1
-    echo "phases walker: rc=$?"
+    echo "phases walker: rc=$?"; tail -6 "$out/phases_walker.log" ;;
+  phases-cheetah)
+    out=${1:?out}
     # the reset pool refilled every chunk (as before session 5) against every 10
     timeout 170 python -m experiments.bench_phases --env cheetah-run --runs 1 --repeats 1 \
       --reset-every 1 10 --out "$out/phases_cheetah.json" > "$out/phases_cheetah.log" 2>&1
-    echo "phases cheetah: rc=$?"; tail -6 "$out/phases_walker.log"; tail -4 "$out/phases_cheetah.log" ;;
+    echo "phases cheetah: rc=$?"; tail -4 "$out/phases_cheetah.log" ;;
   suite)
     env=${1:?env}; out=${2:?out}
-    timeout 560 python -m experiments.bench_suite --env "$env" --runs 1 64 8 32 --chunks 1 \
-      --brax-steps 2000 --out "$out/suite_$env.jsonl" > "$out/suite_$env.log" 2>&1
+    brax=(--brax-steps 2000); [ "${BRAX:-1}" = 0 ] && brax=(--no-brax)
+    # shellcheck disable=SC2086
+    timeout 560 python -m experiments.bench_suite --env "$env" --runs ${RUNS:-1 64 8 32} --chunks 1 \
+      "${brax[@]}" --out "$out/suite_$env.jsonl" > "$out/suite_$env.log" 2>&1
     echo "suite $env: rc=$?"; tail -12 "$out/suite_$env.log" | grep -v '^{' ;;
-  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker32, walker, bf16, phases, suite" >&2; exit 2 ;;
+  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker32, walker, bf16, phases, phases-cheetah, suite" >&2; exit 2 ;;
 esac
