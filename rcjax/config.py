@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,7 +82,7 @@ STATIC_KEYS = [
     "replay_ratio", "prefill_steps", "reset_pool", "reset_every", "reset_buffer",
     "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
-    "chunks_per_call", "tensorboard", "progress", "devices", *ENV_OPTIONS,
+    "chunks_per_call", "tensorboard", "progress", "devices", "compile_cache", *ENV_OPTIONS,
 ]
 KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
 
@@ -268,3 +269,14 @@ def local_devices(value) -> list:
         raise ConfigError(f"devices={value!r} is not allowed; choose all or a number from 1 to "
                           f"{len(available)} (this host's {available[0].platform} devices)")
     return available[:value]
+
+
+def compile_cache_dir(value) -> str | None:
+    """``compile_cache=<dir> | null`` -> the directory of JAX's persistent
+    compilation cache (``~`` expanded), or ``None`` for no cache."""
+    if value is None or value is False:
+        return None
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(f"compile_cache={value!r} is not allowed; choose a directory path "
+                          "or null (no cache)")
+    return os.path.expanduser(value)

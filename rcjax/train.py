@@ -19,12 +19,14 @@ import yaml
 
 import envs
 from rcjax.checkpoint import Checkpointer
-from rcjax.config import ConfigError, Experiment, check_keys, local_devices, resolve
+from rcjax.config import (ConfigError, Experiment, check_keys, compile_cache_dir, local_devices,
+                          resolve)
 from rcjax.logger import MetricsLog, read_history
 from rcjax.trainer import Runner
 
 # Keys a resumed run may change; everything else comes from its config.yaml.
-RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_every"}
+RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_every",
+             "compile_cache"}
 # Keys added after runs were already written, with the behaviour those runs had
 # (a run dir without the key resumes as it was trained); other new keys take
 # today's default.
@@ -196,7 +198,12 @@ def _main(cfg) -> None:
     settings, overridden = _settings_from_hydra(cfg)
     if settings.get("resume") is not None:
         settings = _resume_settings(settings, overridden)
+    cache = compile_cache_dir(settings["compile_cache"])
     exp = resolve(settings)
+    if cache is not None:
+        # Same program, same executable: a rerun or a resume of the same
+        # config loads it instead of compiling again (~1 min on the GPU).
+        jax.config.update("jax_compilation_cache_dir", cache)
     devices = local_devices(settings["devices"])
     if exp.num_runs % len(devices):
         raise ConfigError(f"devices={len(devices)} must divide the {exp.num_runs} runs")

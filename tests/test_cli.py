@@ -9,11 +9,11 @@ import pytest
 import yaml
 
 TINY = ["env=probe-action", "hidden=[16]", "batch_size=16", "buffer_capacity=1000",
-        "chunk_steps=100", "prefill_steps=200", "progress=false"]
+        "chunk_steps=100", "prefill_steps=200", "progress=false", "compile_cache=null"]
 
 
-def cli(*args, cwd=None):
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
+def cli(*args, cwd=None, **env_vars):
+    env = dict(os.environ, JAX_PLATFORMS="cpu", **env_vars)
     return subprocess.run([sys.executable, "-m", "rcjax.train", *args], capture_output=True,
                           text=True, env=env, cwd=cwd, timeout=600)
 
@@ -57,12 +57,31 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path):
     assert float(run0.split()[3]) == pytest.approx(mean, abs=5e-5)
 
 
+def test_a_rerun_loads_its_programs_from_the_compile_cache(tmp_path):
+    cache = tmp_path / "cache"
+    tiny = [a for a in TINY if not a.startswith("compile_cache=")]
+    args = [*tiny, "total_steps=300", f"compile_cache={cache}", "tensorboard=false"]
+    # JAX caches only compiles slower than 1 s by default; these tiny ones are not.
+    quick = {"JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    first = cli(*args, f"run_dir={tmp_path}/a", **quick)
+    assert first.returncode == 0, first.stderr
+    entries = sorted(os.listdir(cache))
+    assert any(e.startswith("jit_train") for e in entries), entries
+    assert any(e.startswith("jit_prefill") for e in entries), entries
+    second = cli(*args, f"run_dir={tmp_path}/b", **quick)
+    assert second.returncode == 0, second.stderr
+    assert sorted(os.listdir(cache)) == entries  # every program was a hit
+    a, b = read_csv(tmp_path / "a" / "metrics.csv"), read_csv(tmp_path / "b" / "metrics.csv")
+    assert [r["r_base"] for r in a] == [r["r_base"] for r in b]
+
+
 @pytest.mark.parametrize("args, message", [
     (["env=walker-runn"], "env='walker-runn' is not known; allowed: "),
     (["w_target=1.5"], "w_target=1.5 is outside [0, 1)"),
     (["algo=ppo"], "algo='ppo' is not allowed; choose one of: sac, td3"),
     (["colour=red"], "unknown key 'colour'; allowed keys: "),
     (["resume={tmp}/not-a-run"], "has no config.yaml"),
+    (["compile_cache=5"], "compile_cache=5 is not allowed; choose a directory path or null"),
 ])
 def test_bad_input_fails_at_once_with_one_line(tmp_path, args, message):
     out = cli(*(a.format(tmp=tmp_path) for a in args), f"run_dir={tmp_path / 'x'}")

@@ -60,6 +60,7 @@ resume: null               # a run_dir to continue from its last checkpoint
 checkpoint_every: 50       # chunks; also written on Ctrl-C and at the end
 chunks_per_call: 1         # chunks per compiled call (host sees only their boundaries)
 devices: 1                 # 1, N or all: shard the runs over that many local devices
+compile_cache: ~/.cache/rcjax/jax  # JAX's persistent compilation cache (null: none)
 tensorboard: true
 progress: true
 
