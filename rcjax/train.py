@@ -32,6 +32,7 @@ RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_eve
 # today's default.
 WRITTEN_BEFORE = {"physics": "faithful", "reward_formulation": "outcome_outside",
                   "reset_every": 1}
+COMPILE_CACHE_BYTES = 4 * 2**30  # compile_cache's size, least recently used evicted first
 
 
 class _Interrupt:
@@ -204,6 +205,9 @@ def _main(cfg) -> None:
         # Same program, same executable: a rerun or a resume of the same
         # config loads it instead of compiling again (~1 min on the GPU).
         jax.config.update("jax_compilation_cache_dir", cache)
+        # A size cap turns on JAX's LRU eviction and its file lock, so sweeps
+        # neither fill the disk nor race when jobs share the directory.
+        jax.config.update("jax_compilation_cache_max_size", COMPILE_CACHE_BYTES)
     devices = local_devices(settings["devices"])
     if exp.num_runs % len(devices):
         raise ConfigError(f"devices={len(devices)} must divide the {exp.num_runs} runs")
