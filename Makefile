@@ -3,7 +3,6 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-export JAX_PLATFORMS ?= cpu
 
 .PHONY: install train test lint bench clean
 
@@ -19,7 +18,7 @@ train: $(STAMP)
 	$(BIN)/python -m rcjax.train env=walker-run $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 --durations=15 $(ARGS)
+	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -n 2 --durations=15 $(ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check rcjax envs experiments tests
