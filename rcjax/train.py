@@ -19,8 +19,14 @@ import yaml
 
 import envs
 from rcjax.checkpoint import Checkpointer
-from rcjax.config import (ConfigError, Experiment, check_keys, compile_cache_dir, local_devices,
-                          resolve)
+from rcjax.config import (
+    ConfigError,
+    Experiment,
+    check_keys,
+    compile_cache_dir,
+    local_devices,
+    resolve,
+)
 from rcjax.logger import MetricsLog, read_history
 from rcjax.trainer import Runner
 
