@@ -11,9 +11,9 @@
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
 # Measured so far: envs-fast (session 5), walker32 (session 6), envs-faithful
 # (session 7, H200). Owed, in this order (a call of ~300 s at most each, as a
-# call the pool takes back returns nothing: twice in session 5, once in 7):
+# call the pool takes back returns nothing: twice in session 5, twice in 7):
 #   RUNS="1 64" phases (~300 s), bf16 (~300 s), RUNS=8 phases, phases-cheetah,
-#   walker, RUNS=1 suite cheetah-run (with Brax), BRAX=0 RUNS="64 8 32" suite
+#   walker (~380 s), RUNS=1 suite cheetah-run (with Brax), BRAX=0 RUNS="64 8 32" suite
 #   cheetah-run, and the same two for mobile-robot.
 # Each stage writes its results as it goes, so a cut stage keeps what it measured.
 # BATCHES (env stages) and RUNS (phases, suite) split a stage into shorter calls;
