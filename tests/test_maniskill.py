@@ -219,7 +219,8 @@ def test_cli_trains_and_resumes(tmp_path):
 
     run_dir = tmp_path / "run"
     tiny = ["env=PullCubeToolMO-v1", "hidden=[16]", "batch_size=16", "buffer_capacity=1000",
-            "chunk_steps=120", "prefill_steps=120", "progress=false", "tensorboard=false"]
+            "chunk_steps=120", "prefill_steps=120", "progress=false", "tensorboard=false",
+            "compile_cache=null"]
     out = cli(*tiny, "total_steps=240", f"run_dir={run_dir}")
     assert out.returncode == 0, out.stderr[-3000:]
     out = cli(f"resume={run_dir}", "total_steps=360")
@@ -251,7 +252,7 @@ def test_cli_dead_worker_is_one_line_and_the_checkpoint_resumes(tmp_path):
     run_dir = tmp_path / "run"
     tiny = ["env=PickCubeMO-v1", "hidden=[16]", "batch_size=16", "buffer_capacity=2000",
             "chunk_steps=100", "prefill_steps=100", "progress=false", "tensorboard=false",
-            "checkpoint_every=1"]
+            "checkpoint_every=1", "compile_cache=null"]
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     proc = subprocess.Popen([sys.executable, "-m", "rcjax.train", *tiny, "total_steps=3000",
                              f"run_dir={run_dir}"], stdout=subprocess.PIPE,
