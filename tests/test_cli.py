@@ -7,20 +7,10 @@ import sys
 
 import pytest
 import yaml
+from cli_run import cli
 
 TINY = ["env=probe-action", "hidden=[16]", "batch_size=16", "buffer_capacity=1000",
         "chunk_steps=100", "prefill_steps=200", "progress=false", "compile_cache=null"]
-
-
-def cli(*args, cwd=None, **env_vars):
-    # These runs test the CLI's plumbing on tiny budgets, where XLA's CPU
-    # compile is most of the time: its backend optimisation level 0 takes
-    # ~30 % off (a mobile-robot job: 86 s -> 60 s) without changing semantics.
-    env = dict(os.environ, JAX_PLATFORMS="cpu",
-               XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip(),
-               **env_vars)
-    return subprocess.run([sys.executable, "-m", "rcjax.train", *args], capture_output=True,
-                          text=True, env=env, cwd=cwd, timeout=600)
 
 
 def read_csv(path):

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cli_run import cli
 
 import envs
 from envs.maniskill import bridge, worker
@@ -194,18 +195,12 @@ def test_dead_worker_is_one_clear_error_and_the_pool_recovers(rollouts, capfd):
     assert np.all(np.isfinite(again["r_base"])) and again["t"][1, 0] == 0
 
 
-def cli(*args, env=None):
-    env = dict(os.environ, JAX_PLATFORMS="cpu", **(env or {}))
-    return subprocess.run([sys.executable, "-m", "rcjax.train", *args], capture_output=True,
-                          text=True, env=env, timeout=900)
-
-
 def test_missing_maniskill_is_one_line_from_the_cli(tmp_path):
     # A sitecustomize that hides the installed package, as if the extra were missing.
     (tmp_path / "sitecustomize.py").write_text("import sys\nsys.modules['mani_skill'] = None\n")
     path = os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])
     out = cli("env=PickCubeMO-v1", f"run_dir={tmp_path / 'run'}", "progress=false",
-              env={"PYTHONPATH": path})
+              PYTHONPATH=path)
     assert out.returncode == 2, out.stderr
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "ManiSkill3 is not installed (missing: mani_skill)" in lines[0]
