@@ -5,18 +5,23 @@
 #   bash experiments/device_plan.sh envs-faithful "$OUT"  # issue 3: the twelve DM Control tasks, physics=faithful
 #   bash experiments/device_plan.sh walker32 "$OUT"       # issue 2: walker-run N = 32 alone (~150 s)
 #   bash experiments/device_plan.sh walker "$OUT"         # issue 6: walker-run traces at batch 1 and 64, scan vs early-exit line search
-#   bash experiments/device_plan.sh bf16 "$OUT"           # issue 6: walker-run N = 64 phases, matmul_dtype float32 vs bfloat16
+#   bash experiments/device_plan.sh bf16 "$OUT"           # issue 6: walker-run N = 64 phases, matmul_dtype float32 vs bfloat16 (~500 s)
 #   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64)
 #   bash experiments/device_plan.sh phases-cheetah "$OUT" # issue 6: the same, cheetah-run N = 1, reset_every 1 vs 10
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
 # Measured so far: envs-fast (session 5), walker32 (session 6), envs-faithful
-# (session 7, H200). Owed, in this order (a call of ~300 s at most each, as a
-# call the pool takes back returns nothing: twice in session 5, twice in 7):
-#   RUNS="1 64" phases (~300 s), bf16 (~300 s), RUNS=8 phases, phases-cheetah,
-#   walker (~380 s), RUNS=1 suite cheetah-run (with Brax), BRAX=0 RUNS="64 8 32" suite
-#   cheetah-run, and the same two for mobile-robot.
+# (session 7, H200); session 8 (H200): walker phases at N = 1 and 64 (bf16's
+# float32 row), the mobile-robot suite at N = 1 (with Brax) and 64, its bf16
+# phases at N = 64, cheetah's phases with reset_every 1. Owed, in this order
+# (a call of ~300 s at most each, as a call the pool takes back returns
+# nothing: twice in session 5, twice in 7):
+#   RESET_EVERY=10 phases-cheetah, RUNS=1 suite cheetah-run (with Brax),
+#   BRAX=0 RUNS="64 8 32" suite cheetah-run, BRAX=0 RUNS="8 32" suite mobile-robot,
+#   walker (~380 s), RUNS=8 phases. (bf16 on walker: both dtypes need ~500 s;
+#   its learner is 3.2 % of an agent-step at N = 64, so it can gain at most that.)
 # Each stage writes its results as it goes, so a cut stage keeps what it measured.
-# BATCHES (env stages) and RUNS (phases, suite) split a stage into shorter calls;
+# BATCHES (env stages), RUNS (phases, suite) and RESET_EVERY (phases-cheetah)
+# split a stage into shorter calls;
 # BRAX=0 leaves Brax out of a suite call.
 set -u
 stage=${1:?stage}
@@ -74,8 +79,9 @@ case $stage in
   phases-cheetah)
     out=${1:?out}
     # the reset pool refilled every chunk (as before session 5) against every 10
-    timeout 170 python -m experiments.bench_phases --env cheetah-run --runs 1 --repeats 1 \
-      --reset-every 1 10 --out "$out/phases_cheetah.json" > "$out/phases_cheetah.log" 2>&1
+    # shellcheck disable=SC2086
+    timeout 300 python -m experiments.bench_phases --env cheetah-run --runs 1 --repeats 1 \
+      --reset-every ${RESET_EVERY:-1 10} --out "$out/phases_cheetah.json" > "$out/phases_cheetah.log" 2>&1
     echo "phases cheetah: rc=$?"; tail -4 "$out/phases_cheetah.log" ;;
   suite)
     env=${1:?env}; out=${2:?out}
