@@ -52,7 +52,7 @@ case $stage in
     echo "suite N=32: rc=$?"; grep -h '"kind": "rcjax"' "$out/suite_walker_n32.log" | cut -c1-400 ;;
   bf16)
     out=${1:?out}
-    timeout 300 python -m experiments.bench_phases --env walker-run --runs 64 --repeats 1 \
+    timeout 560 python -m experiments.bench_phases --env walker-run --runs 64 --repeats 1 \
       --matmul-dtype float32 bfloat16 --out "$out/phases_walker_bf16.json" \
       > "$out/phases_walker_bf16.log" 2>&1
     echo "phases bf16: rc=$?"; tail -5 "$out/phases_walker_bf16.log" ;;
