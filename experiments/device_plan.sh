@@ -12,13 +12,15 @@
 # Measured so far: envs-fast (session 5), walker32 (session 6), envs-faithful
 # (session 7, H200); session 8 (H200): walker phases at N = 1 and 64 (bf16's
 # float32 row), the mobile-robot suite at N = 1 (with Brax) and 64, its bf16
-# phases at N = 64, cheetah's phases with reset_every 1. Owed, in this order
-# (a call of ~300 s at most each, as a call the pool takes back returns
-# nothing: twice in session 5, twice in 7):
-#   RESET_EVERY=10 phases-cheetah, RUNS=1 suite cheetah-run (with Brax),
-#   BRAX=0 RUNS="64 8 32" suite cheetah-run, BRAX=0 RUNS="8 32" suite mobile-robot,
-#   walker (~380 s), RUNS=8 phases. (bf16 on walker: both dtypes need ~500 s;
-#   its learner is 3.2 % of an agent-step at N = 64, so it can gain at most that.)
+# phases at N = 64, cheetah's phases with reset_every 1. Session 9: cheetah's
+# phases with reset_every 10 (H200, another lease); on one H100 the cheetah
+# suite at N = 1 (Brax in its own call: with rcjax's N = 1 first it needs
+# more than 280 s), 8, 32, 64 and mobile-robot at N = 1, 8, 32, 64. Owed, in
+# this order (a call of ~300 s at most each, as a call the pool takes back
+# returns nothing: twice in session 5, twice in 7):
+#   phases-cheetah (both reset_every on one lease, ~300 s), walker (~380 s),
+#   RUNS=8 phases. (bf16 on walker: both dtypes need ~500 s; its learner is
+#   3.2 % of an agent-step at N = 64, so it can gain at most that.)
 # Each stage writes its results as it goes, so a cut stage keeps what it measured.
 # BATCHES (env stages), RUNS (phases, suite) and RESET_EVERY (phases-cheetah)
 # split a stage into shorter calls;
