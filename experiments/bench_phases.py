@@ -12,13 +12,18 @@ env step, auto-reset, buffer insert) and then makes ``grad_steps`` updates
   a chunk makes one every ``reset_every`` chunks);
 * ``collect``: the chunk's collection, from the trainer's own ``_collect``
   and ``buffer.insert`` with the chunk's keys;
+* ``collect_random``: the same with uniform random actions (the prefill's
+  path), so the policy's share of ``collect`` is apart from the loop's own;
 * ``learn``: the chunk's updates, the trainer's own ``_learn``;
 * ``chunk``: the whole chunk (``Runner.train``), with the refill's share
   when it refills every ``reset_every`` chunks,
 
 and times each (best of ``--repeats`` calls after a warm-up), per env step
 or per update. ``collect - env`` is what the agent adds to a step (the
-policy's action, the insert, auto-resets from the pool); ``chunk - collect -
+policy's action, the insert, auto-resets from the pool): ``collect_random -
+env`` the insert and auto-resets, ``collect - collect_random`` the policy
+(its forward pass, and any change its actions make to the physics' work,
+e.g. the solver's iterations); ``chunk - collect -
 learn`` the rest of the chunk (refills, metrics, the switch). Where ``env`` grows with
 N, the env is what stops N from scaling; where ``learn`` does, the learner.
 """
@@ -47,13 +52,14 @@ def reset_phase(cfg: trainer.TrainConfig, env):
     return run
 
 
-def collect_phase(cfg: trainer.TrainConfig, env):
-    """``(hp, ts) -> ts`` for one run: the chunk's collection and insert."""
+def collect_phase(cfg: trainer.TrainConfig, env, random_actions: bool = False):
+    """``(hp, ts) -> ts`` for one run: the chunk's collection and insert
+    (with the policy's actions, or the prefill's uniform ones)."""
 
     def run(hp, ts):
         _, k_collect, _, _, _ = trainer.chunk_keys(ts)
         env_state, pool_index, episode, rows, _, _ = trainer._collect(cfg, env, hp, ts,
-                                                                      k_collect, False)
+                                                                      k_collect, random_actions)
         return ts.replace(env_state=env_state, pool_index=pool_index, episode=episode,
                           buffer=rb.insert(ts.buffer, rows))
 
@@ -82,10 +88,11 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
     cfg, hp = exp.train, exp.hparams
     ts = runner.init(hp, exp.keys())
     phases = {"reset": reset_phase(cfg, env), "collect": collect_phase(cfg, env),
+              "collect_random": collect_phase(cfg, env, random_actions=True),
               "learn": learn_phase(cfg)}
     jitted = {name: jax.jit(jax.vmap(f), donate_argnums=1) for name, f in phases.items()}
     t = time.perf_counter()
-    with ThreadPoolExecutor(6) as pool:
+    with ThreadPoolExecutor(7) as pool:
         env_job = pool.submit(bench_envs.build, env_name, runs, cfg.chunk_steps,
                               exp.env_kwargs.get("physics"))
         jobs = {name: pool.submit(lambda f: f.lower(hp, ts).compile(), f)
@@ -106,7 +113,7 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
         jax.block_until_ready(ts)
         return ts, time.perf_counter() - t
 
-    names = ("env", "reset", "collect", "learn", "chunk")
+    names = ("env", "reset", "collect", "collect_random", "learn", "chunk")
     best = dict.fromkeys(names, float("inf"))
     chunk_best = {True: float("inf"), False: float("inf")}  # by: did it refill the pool?
     for round_ in range(repeats + 1):
@@ -124,7 +131,7 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
     best["chunk"] = (chunk_best[False] + share if chunk_best[False] < float("inf")
                      else chunk_best[True] - best["reset"] + share)
     ms = {f"{n}_ms_per_step": round(1e3 * best[n] / cfg.chunk_steps, 4)
-          for n in ("env", "collect", "chunk")}
+          for n in ("env", "collect", "collect_random", "chunk")}
     ms["learn_ms_per_update"] = round(1e3 * best["learn"] / cfg.grad_steps, 4)
     ms["reset_ms_per_refill"] = round(1e3 * best["reset"], 3)
     device = jax.devices()[0]
@@ -165,11 +172,13 @@ def main() -> None:
         ("reset ms", 9, "reset_ms_per_refill", ".1f"), ("every", 6, "reset_every", "d"),
         ("dtype", -9, "matmul_dtype", ""),
         ("collect ms", 12, "collect_ms_per_step", ".3f"),
+        ("random ms", 10, "collect_random_ms_per_step", ".3f"),
         ("learn ms", 10, "learn_ms_per_update", ".3f"),
         ("chunk ms", 10, "chunk_ms_per_step", ".3f"),
         ("agent-steps/s", 15, "agent_steps_per_s", ".0f"), ("device", -24, "device", "")]))
-    print("(ms per env step, per refill of the reset pool (one every `every` chunks), per "
-          "update, and per agent-step of the whole chunk)")
+    print("(ms per env step (random: the collection with uniform actions), per refill of the "
+          "reset pool (one every `every` chunks), per update, and per agent-step of the whole "
+          "chunk)")
 
 
 if __name__ == "__main__":

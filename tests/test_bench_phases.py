@@ -4,17 +4,25 @@ agent."""
 
 import chex
 import jax
+import pytest
 
 from experiments import bench_agent_steps, bench_phases
 from rcjax import trainer
 
 
-def test_phases_compose_to_the_trainers_chunk():
+@pytest.fixture(scope="module")
+def prefilled():
+    """Two pendulum runs after the prefill, and the jitted reset phase (shared)."""
     exp, env, runner = bench_agent_steps.setup("pendulum-swingup", 2, buffer_capacity=256,
                                                chunk_steps=32, batch_size=16, total_steps=320)
     cfg, hp = exp.train, exp.hparams
     ts = jax.block_until_ready(runner.prefill(hp, runner.init(hp, exp.keys()))[0])
     reset = jax.jit(jax.vmap(bench_phases.reset_phase(cfg, env)))
+    return cfg, env, hp, ts, reset
+
+
+def test_phases_compose_to_the_trainers_chunk(prefilled):
+    cfg, env, hp, ts, reset = prefilled
     collect = jax.jit(jax.vmap(bench_phases.collect_phase(cfg, env)))
     learn = jax.jit(jax.vmap(bench_phases.learn_phase(cfg)))
     phased = learn(hp, collect(hp, reset(hp, ts)))
@@ -30,11 +38,22 @@ def test_phases_compose_to_the_trainers_chunk():
     assert max(jax.tree.leaves(moved)) > 0
 
 
+def test_random_collect_is_the_prefills_collection(prefilled):
+    cfg, env, hp, ts, reset = prefilled
+    collect = jax.jit(jax.vmap(bench_phases.collect_phase(cfg, env, random_actions=True)))
+    phased = collect(hp, reset(hp, ts))
+    whole = jax.jit(jax.vmap(lambda h, s: trainer.chunk(cfg, env, h, s, prefill=True)[0]))(hp, ts)
+    chex.assert_trees_all_equal(phased.buffer, whole.buffer)
+    chex.assert_trees_all_close(phased.env_state, whole.env_state, atol=1e-6)
+    # The policy's actions differ from these uniform ones, so equality shows the flag
+    # reached _collect.
+
+
 def test_measure_reports_each_phase():
     r = bench_phases.measure("probe-action", 2, repeats=1, buffer_capacity=256,
                              chunk_steps=32, matmul_dtype="bfloat16")
     for k in ("env_ms_per_step", "reset_ms_per_refill", "collect_ms_per_step",
-              "learn_ms_per_update", "chunk_ms_per_step"):
+              "collect_random_ms_per_step", "learn_ms_per_update", "chunk_ms_per_step"):
         assert r[k] > 0, k
     assert (r["runs"], r["chunk_steps"], r["grad_steps"]) == (2, 32, 32)
     assert r["matmul_dtype"] == "bfloat16"
