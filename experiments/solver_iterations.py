@@ -1,6 +1,7 @@
 """How many iterations MJX's constraint solver and its line search take (issue 6).
 
     python -m experiments.solver_iterations --env walker-run cheetah-run --batch 1 8 64 --steps 100
+    python -m experiments.solver_iterations --env walker-run --batch 1 64 --actions uniform policy
 
 Under ``vmap`` a loop runs until its slowest member has converged, so a
 batch of B envs pays ``max_b`` iterations where one env pays its own; MJX's
@@ -13,6 +14,11 @@ that ``mujoco.mjx._src.solver`` sees for one whose ``lax.while_loop``
 reports its count, and wraps the module's ``_while_loop_scan``; the rollout
 uses MJX's own (scan) line search, which takes the same iterates as the
 early exit (``envs/dmc/line_search.py``).
+
+``--actions policy`` takes the actions from the trainer's freshly
+initialised SAC actor (one actor for the batch, sampled as in collection)
+instead of uniform ones: what the env phase of ``bench_phases`` and its
+collection phase ask of the solver.
 """
 
 from __future__ import annotations
@@ -24,7 +30,10 @@ import types
 import jax
 import numpy as np
 
+import envs
+from experiments import bench_agent_steps
 from experiments.bench_envs import build
+from rcjax import sac
 
 _records: dict[str, list[np.ndarray]] = {"newton": [], "line_search": []}
 
@@ -70,14 +79,35 @@ def _stats(records: list[np.ndarray], batch: int, cap: int) -> dict:
             "share_at_cap": round(float((n >= cap).mean()), 4)}
 
 
-def count(name: str, batch: int, steps: int, physics: str) -> dict:
+def build_policy(name: str, batch: int, steps: int, physics: str):
+    """As ``bench_envs.build``, with the actions of the trainer's initial SAC actor."""
+    exp, _, runner = bench_agent_steps.setup(name, 1, 2000, physics)
+    env = envs.make(name, **exp.env_kwargs, line_search="scan")
+    cfg, hp = exp.train, exp.hparams
+    agent, hpa = jax.tree.map(lambda x: x[0], (runner.init(hp, exp.keys()).agent, hp.agent))
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+
+    def rollout(state, key):
+        def body(state, k):
+            a = jax.vmap(lambda o, k: sac.act(agent, o, k, cfg.agent, hpa))(
+                state.obs, jax.random.split(k, batch))
+            return jax.vmap(env.step)(state, a), None
+
+        return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
+
+    return jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile(), state, None, env
+
+
+def count(name: str, batch: int, steps: int, physics: str, actions: str = "uniform") -> dict:
     # Traced after _instrument_solver, with MJX's own (scan) line search.
-    compiled, state, _, env = build(name, batch, steps, physics, "scan")
+    make = build_policy if actions == "policy" else build
+    compiled, state, _, env = make(name, batch, steps, physics, *(() if actions == "policy"
+                                                                  else ("scan",)))
     for r in _records.values():  # what the reset ran (cheetah settles for 199 steps)
         r.clear()
     jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))
     opt = env.model.opt
-    out = {"env": name, "physics": physics, "batch": batch, "steps": steps,
+    out = {"env": name, "physics": physics, "actions": actions, "batch": batch, "steps": steps,
            "newton_cap": int(opt.iterations), "line_search_cap": int(opt.ls_iterations)}
     caps = {"newton": out["newton_cap"], "line_search": out["line_search_cap"]}
     for kind, records in _records.items():
@@ -92,12 +122,15 @@ def main() -> None:
     p.add_argument("--batch", type=int, nargs="+", default=[1, 64])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--physics", nargs="+", default=["fast"])
+    p.add_argument("--actions", nargs="+", default=["uniform"], choices=["uniform", "policy"],
+                   help="uniform random, or the trainer's initial SAC actor")
     args = p.parse_args()
     _instrument_solver()
     for name in args.env:
         for physics in args.physics:
             for b in args.batch:
-                print(json.dumps(count(name, b, args.steps, physics)), flush=True)
+                for actions in args.actions:
+                    print(json.dumps(count(name, b, args.steps, physics, actions)), flush=True)
 
 
 if __name__ == "__main__":
