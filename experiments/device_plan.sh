@@ -21,8 +21,9 @@
 #   phases-cheetah (both reset_every on one lease, ~300 s), RUNS=1 phases
 #   (its collection with uniform actions, new in session 9: is walker's
 #   collect - env of 1.05 ms at N = 1 the policy or the loop's own?),
-#   walker (~380 s), RUNS=8 phases. (bf16 on walker: both dtypes need ~500 s; its learner is
-#   3.2 % of an agent-step at N = 64, so it can gain at most that.)
+#   walker (~380 s), RUNS=8 phases. (bf16 on walker: both dtypes need
+#   ~500 s; its learner is 3.2 % of an agent-step at N = 64, so it can gain
+#   at most that.)
 # Each stage writes its results as it goes, so a cut stage keeps what it measured.
 # BATCHES (env stages), RUNS (phases, suite) and RESET_EVERY (phases-cheetah)
 # split a stage into shorter calls;

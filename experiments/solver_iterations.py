@@ -100,9 +100,10 @@ def build_policy(name: str, batch: int, steps: int, physics: str):
 
 def count(name: str, batch: int, steps: int, physics: str, actions: str = "uniform") -> dict:
     # Traced after _instrument_solver, with MJX's own (scan) line search.
-    make = build_policy if actions == "policy" else build
-    compiled, state, _, env = make(name, batch, steps, physics, *(() if actions == "policy"
-                                                                  else ("scan",)))
+    if actions == "policy":
+        compiled, state, _, env = build_policy(name, batch, steps, physics)
+    else:
+        compiled, state, _, env = build(name, batch, steps, physics, "scan")
     for r in _records.values():  # what the reset ran (cheetah settles for 199 steps)
         r.clear()
     jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))
