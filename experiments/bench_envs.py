@@ -24,14 +24,21 @@ from envs.dmc.line_search import LOOPS
 from experiments import report
 
 
+def uniform_actions(obs: jax.Array, key: jax.Array, action_size: int) -> jax.Array:
+    """The prefill's actions: uniform in [-1, 1], one row per env of the batch."""
+    return jax.random.uniform(key, (obs.shape[0], action_size), minval=-1.0, maxval=1.0)
+
+
 def build(name: str, batch: int, steps: int, physics: str | None = None,
-          line_search: str | None = None):
-    """Compiled rollout of ``steps`` vmapped random-action steps, its input
-    state, its compile time and the env.
+          line_search: str | None = None, action_fn=uniform_actions):
+    """Compiled rollout of ``steps`` vmapped steps, its input state, its
+    compile time and the env.
 
     ``physics`` (DM Control tasks only): ``faithful`` or ``fast``
     (``envs.dmc.base.PHYSICS``); ``line_search``: ``scan`` or ``early_exit``
-    (``envs.dmc.line_search``); ``None`` is the env's default."""
+    (``envs.dmc.line_search``); ``None`` is the env's default.
+    ``action_fn(obs, key, action_size)`` maps the batch's observations to its
+    actions (default: uniform random, as the prefill's)."""
     options = {k: v for k, v in (("physics", physics), ("line_search", line_search)) if v}
     env = envs.make(name, **options)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
@@ -39,8 +46,7 @@ def build(name: str, batch: int, steps: int, physics: str | None = None,
 
     def rollout(state, key):
         def body(state, k):
-            a = jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
-            return jax.vmap(env.step)(state, a), None
+            return jax.vmap(env.step)(state, action_fn(state.obs, k, env.action_size)), None
 
         return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
 

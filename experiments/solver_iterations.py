@@ -31,9 +31,10 @@ import jax
 import numpy as np
 
 import envs
-from experiments import bench_agent_steps
 from experiments.bench_envs import build
 from rcjax import sac
+from rcjax.config import resolve
+from rcjax.defaults import flat_defaults
 
 _records: dict[str, list[np.ndarray]] = {"newton": [], "line_search": []}
 
@@ -81,21 +82,17 @@ def _stats(records: list[np.ndarray], batch: int, cap: int) -> dict:
 
 def build_policy(name: str, batch: int, steps: int, physics: str):
     """As ``bench_envs.build``, with the actions of the trainer's initial SAC actor."""
-    exp, _, runner = bench_agent_steps.setup(name, 1, 2000, physics)
-    env = envs.make(name, **exp.env_kwargs, line_search="scan")
-    cfg, hp = exp.train, exp.hparams
-    agent, hpa = jax.tree.map(lambda x: x[0], (runner.init(hp, exp.keys()).agent, hp.agent))
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+    exp = resolve(flat_defaults(env=name, seeds=1, physics=physics))
+    cfg, hp = exp.train.agent, jax.tree.map(lambda x: x[0], exp.hparams.agent)
+    env = envs.make(name, **exp.env_kwargs)
+    k_agent = jax.random.split(exp.keys()[0], 4)[0]  # trainer.init's agent key
+    agent = sac.init(k_agent, env.observation_size, env.action_size, cfg, hp)
 
-    def rollout(state, key):
-        def body(state, k):
-            a = jax.vmap(lambda o, k: sac.act(agent, o, k, cfg.agent, hpa))(
-                state.obs, jax.random.split(k, batch))
-            return jax.vmap(env.step)(state, a), None
+    def act(obs, key, action_size):
+        keys = jax.random.split(key, obs.shape[0])
+        return jax.vmap(lambda o, k: sac.act(agent, o, k, cfg, hp))(obs, keys)
 
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
-
-    return jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile(), state, None, env
+    return build(name, batch, steps, physics, "scan", action_fn=act)
 
 
 def count(name: str, batch: int, steps: int, physics: str, actions: str = "uniform") -> dict:
