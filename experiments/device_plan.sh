@@ -9,6 +9,7 @@
 #   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64)
 #   bash experiments/device_plan.sh phases-cheetah "$OUT" # issue 6: the same, cheetah-run N = 1, reset_every 1 vs 10
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
+#   bash experiments/device_plan.sh collect-trace "$OUT"  # issue 6: walker-run traces, env at batch 1 against a chunk at N = 1 (~200 s)
 # Measured so far: envs-fast (session 5), walker32 (session 6), envs-faithful
 # (session 7, H200); session 8 (H200): walker phases at N = 1 and 64 (bf16's
 # float32 row), the mobile-robot suite at N = 1 (with Brax) and 64, its bf16
@@ -81,6 +82,15 @@ case $stage in
     timeout 400 python -m experiments.bench_phases --env walker-run --runs ${RUNS:-1 8 64} --repeats 1 \
       --out "$out/phases_walker.json" > "$out/phases_walker.log" 2>&1
     echo "phases walker: rc=$?"; tail -6 "$out/phases_walker.log" ;;
+  collect-trace)
+    out=${1:?out}
+    # what the chunk runs per step that the env alone does not (walker, N = 1)
+    timeout 120 python -m experiments.profile_step --what env --env walker-run --batch 1 \
+      --steps 50 --physics fast --out-dir "$out/trace" > "$out/trace_env.log" 2>&1
+    echo "env trace: rc=$?"; grep -m1 "^{" "$out/trace_env.log" | cut -c1-700
+    timeout 200 python -m experiments.profile_step --what chunk --env walker-run --runs 1 \
+      --chunk-steps 50 --physics fast --out-dir "$out/trace" > "$out/trace_chunk.log" 2>&1
+    echo "chunk trace: rc=$?"; grep -m1 "^{" "$out/trace_chunk.log" | cut -c1-700 ;;
   phases-cheetah)
     out=${1:?out}
     # the reset pool refilled every chunk (as before session 5) against every 10
@@ -95,5 +105,5 @@ case $stage in
     timeout 560 python -m experiments.bench_suite --env "$env" --runs ${RUNS:-1 64 8 32} --chunks 1 \
       "${brax[@]}" --out "$out/suite_$env.jsonl" > "$out/suite_$env.log" 2>&1
     echo "suite $env: rc=$?"; tail -12 "$out/suite_$env.log" | grep -v '^{' ;;
-  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker32, walker, bf16, phases, phases-cheetah, suite" >&2; exit 2 ;;
+  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker32, walker, bf16, phases, phases-cheetah, collect-trace, suite" >&2; exit 2 ;;
 esac
