@@ -21,7 +21,14 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rcjax.networks import GaussianActor, TwinCritic, compute_dtype, polyak, sample_tanh_gaussian
+from rcjax.networks import (
+    GaussianActor,
+    TwinCritic,
+    compute_dtype,
+    init_actor_critic,
+    polyak,
+    sample_tanh_gaussian,
+)
 from rcjax.types import Batch
 
 STEPS_PER_UPDATE = 1  # gradient steps performed by one call of `update`
@@ -80,11 +87,8 @@ def init(
     key: jax.Array, obs_size: int, action_size: int, cfg: SACConfig, hp: SACParams
 ) -> SACState:
     """Fresh networks, target = online critic, ``log_alpha = log(alpha_init)``."""
-    k_actor, k_critic = jax.random.split(key)
-    obs = jnp.zeros((1, obs_size), jnp.float32)
-    act = jnp.zeros((1, action_size), jnp.float32)
-    actor_params = _actor(cfg, action_size).init(k_actor, obs)
-    critic_params = _critic(cfg).init(k_critic, obs, act)
+    actor_params, critic_params = init_actor_critic(
+        key, obs_size, action_size, _actor(cfg, action_size), _critic(cfg))
     log_alpha = jnp.log(jnp.asarray(hp.alpha_init, jnp.float32))
     opt_a, opt_c, opt_t = _optimisers(hp)
     return SACState(

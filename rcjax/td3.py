@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rcjax.networks import DeterministicActor, TwinCritic, compute_dtype, polyak
+from rcjax.networks import DeterministicActor, TwinCritic, compute_dtype, init_actor_critic, polyak
 from rcjax.types import Batch
 
 
@@ -85,11 +85,8 @@ def init(
     key: jax.Array, obs_size: int, action_size: int, cfg: TD3Config, hp: TD3Params
 ) -> TD3State:
     """Fresh networks; targets are copies of the online networks."""
-    k_actor, k_critic = jax.random.split(key)
-    obs = jnp.zeros((1, obs_size), jnp.float32)
-    act_ = jnp.zeros((1, action_size), jnp.float32)
-    actor_params = _actor(cfg, action_size).init(k_actor, obs)
-    critic_params = _critic(cfg).init(k_critic, obs, act_)
+    actor_params, critic_params = init_actor_critic(
+        key, obs_size, action_size, _actor(cfg, action_size), _critic(cfg))
     opt_a, opt_c = _optimisers(hp)
     return TD3State(
         actor_params=actor_params,
