@@ -16,10 +16,14 @@
 # phases at N = 64, cheetah's phases with reset_every 1. Session 9: cheetah's
 # phases with reset_every 10 (H200, another lease); on one H100 the cheetah
 # suite at N = 1 (Brax in its own call: with rcjax's N = 1 first it needs
-# more than 280 s), 8, 32, 64 and mobile-robot at N = 1, 8, 32, 64. Owed, in
+# more than 280 s), 8, 32, 64 and mobile-robot at N = 1, 8, 32, 64. Session
+# 10: none (twelve calls: two machines taken back mid-call, none other
+# started). Owed, in
 # this order (a call of ~300 s at most each, as a call the pool takes back
 # returns nothing: twice in session 5, twice in 7):
-#   phases-cheetah (both reset_every on one lease, ~300 s), RUNS=1 phases
+#   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
+#   copies per step against the env's), phases-cheetah (both reset_every on
+#   one lease, ~300 s), RUNS=1 phases
 #   (its collection with uniform actions, new in session 9: is walker's
 #   collect - env of 1.05 ms at N = 1 the policy or the loop's own?),
 #   walker (~380 s), RUNS=8 phases. (bf16 on walker: both dtypes need
