@@ -9,7 +9,7 @@
 #   bash experiments/device_plan.sh phases "$OUT"         # issue 6: env, reset, collect, learn, chunk timed apart (walker N = 1, 8, 64)
 #   bash experiments/device_plan.sh phases-cheetah "$OUT" # issue 6: the same, cheetah-run N = 1, reset_every 1 vs 10
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
-#   bash experiments/device_plan.sh collect-trace "$OUT"  # issue 6: walker-run traces, env at batch 1 against a chunk at N = 1 (~200 s)
+#   bash experiments/device_plan.sh collect-trace "$OUT"  # issue 6: walker-run traces, env at batch 1 against a chunk at N = 1 (~250 s)
 # Measured so far: envs-fast (session 5), walker32 (session 6), envs-faithful
 # (session 7, H200); session 8 (H200): walker phases at N = 1 and 64 (bf16's
 # float32 row), the mobile-robot suite at N = 1 (with Brax) and 64, its bf16
@@ -18,9 +18,8 @@
 # suite at N = 1 (Brax in its own call: with rcjax's N = 1 first it needs
 # more than 280 s), 8, 32, 64 and mobile-robot at N = 1, 8, 32, 64. Session
 # 10: none (twelve calls: two machines taken back mid-call, none other
-# started). Owed, in
-# this order (a call of ~300 s at most each, as a call the pool takes back
-# returns nothing: twice in session 5, twice in 7):
+# started). Owed, in this order (a call of ~300 s at most each, as a call the
+# pool takes back returns nothing: twice in session 5, twice in 7, twice in 10):
 #   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
 #   copies per step against the env's), phases-cheetah (both reset_every on
 #   one lease, ~300 s), RUNS=1 phases
