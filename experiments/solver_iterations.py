@@ -35,6 +35,7 @@ from experiments.bench_envs import build
 from rcjax import sac
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
+from rcjax.trainer import init_keys
 
 _records: dict[str, list[np.ndarray]] = {"newton": [], "line_search": []}
 
@@ -85,7 +86,7 @@ def build_policy(name: str, batch: int, steps: int, physics: str):
     exp = resolve(flat_defaults(env=name, seeds=1, physics=physics))
     cfg, hp = exp.train.agent, jax.tree.map(lambda x: x[0], exp.hparams.agent)
     env = envs.make(name, **exp.env_kwargs)
-    k_agent = jax.random.split(exp.keys()[0], 4)[0]  # trainer.init's agent key
+    k_agent = init_keys(exp.keys()[0]).agent
     agent = sac.init(k_agent, env.observation_size, env.action_size, cfg, hp)
 
     def act(obs, key, action_size):

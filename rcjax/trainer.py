@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -116,10 +116,24 @@ class TrainState:
     key: jax.Array
 
 
+class InitKeys(NamedTuple):
+    """The parts of a run's key that ``init`` hands out; ``rest`` is the run's own."""
+
+    agent: jax.Array
+    env: jax.Array
+    pool: jax.Array
+    rest: jax.Array
+
+
+def init_keys(key: jax.Array) -> InitKeys:
+    """How ``init`` splits a run's key (named, so a diagnostic can rebuild one part)."""
+    return InitKeys(*jax.random.split(key, 4))
+
+
 def init(cfg: TrainConfig, env: Env, hp: HParams, key: jax.Array) -> TrainState:
     """A fresh run: networks, empty buffer, phase 0, one env reset."""
     algo = ALGORITHMS[cfg.algo]
-    k_agent, k_env, k_pool, key = jax.random.split(key, 4)
+    k_agent, k_env, k_pool, key = init_keys(key)
     return TrainState(
         agent=algo.init(k_agent, env.observation_size, env.action_size, cfg.agent, hp.agent),
         buffer=rb.init(cfg.buffer_capacity, env.observation_size, env.action_size,

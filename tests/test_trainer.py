@@ -1,6 +1,7 @@
 """The compiled loop: probe values, determinism, vmapped sweeps, the switch
 and its ablations, and exact resume. Small networks and chunks, CPU."""
 
+import operator
 import os
 import re
 
@@ -15,7 +16,7 @@ from rcjax import sac, td3
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
 from rcjax.train import train
-from rcjax.trainer import Runner
+from rcjax.trainer import Runner, init_keys
 
 ALGOS = {"sac": sac, "td3": td3}
 
@@ -157,6 +158,19 @@ def leaves_equal(a, b, **tol):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), **tol)
         else:
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_init_keys_name_the_split_that_init_makes():
+    # Diagnostics rebuild a run's initial actor from init_keys(key).agent.
+    exp = tiny(seeds=2)
+    ts = runner_for(exp).init(exp.hparams, exp.keys())
+    for run_index in range(2):
+        keys, take = init_keys(exp.keys()[run_index]), operator.itemgetter(run_index)
+        want = sac.init(keys.agent, 1, 1, exp.train.agent, jax.tree.map(take, exp.hparams.agent))
+        got = jax.tree.map(take, ts.agent)
+        assert jax.tree.structure(got) == jax.tree.structure(want)
+        leaves_equal(got, want)
+        np.testing.assert_array_equal(ts.key[run_index], keys.rest)
 
 
 def test_runs_of_a_sweep_are_labelled_seed_by_w_target(sweep):
