@@ -17,7 +17,9 @@ file, so it is kept to a minimum:
   workers and each compiles everything again);
 * resets, and the steps of tasks whose step runs fast, are compiled at XLA
   backend optimisation level 0 (``FAST_COMPILE``: half the compile time, a
-  few times the run time; ``Task.fast_compile``).
+  few times the run time; ``Task.fast_compile``), the others at XLA's default
+  level (``FULL_COMPILE``: the rest of the suite compiles at level 0, see
+  ``conftest.py``).
 
 The compiled functions are AOT executables (``lower().compile()``): a call
 with other shapes or dtypes fails instead of silently compiling again.
@@ -126,6 +128,7 @@ PARITY_ATOL = 1e-4
 N_RESETS_DM = 400
 LONG = 300  # steps of the long random rollout
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
+FULL_COMPILE = {"xla_backend_optimization_level": 3}  # XLA's default (conftest sets 0)
 
 
 def _flat(obs) -> np.ndarray:
@@ -193,7 +196,7 @@ def build_kit(name: str, shared: dict) -> types.SimpleNamespace:
             env_p = env.with_variant_params(jax.tree.unflatten(p_def, p))
             return jax.vmap(env_p.reset)(keys)
 
-        opts = FAST_COMPILE if "reset" in spec.fast_compile else None
+        opts = FAST_COMPILE if "reset" in spec.fast_compile else FULL_COMPILE
         shared["reset"] = jax.jit(reset).lower(params, keys).compile(opts)
     k.resets = shared["reset"](params, keys)
     k.observe = jax.jit(jax.vmap(env.observe))
@@ -238,7 +241,7 @@ def build_kit(name: str, shared: dict) -> types.SimpleNamespace:
             return jax.tree.leaves(s), _trace(s)
 
         a0 = jnp.zeros((2 * B, env.action_size))
-        opts = FAST_COMPILE if "step" in spec.fast_compile else None
+        opts = FAST_COMPILE if "step" in spec.fast_compile else FULL_COMPILE
         shared["step"] = jax.jit(step).lower(params, s_leaves, a0).compile(opts)
     actions = rng.uniform(-1, 1, (LONG, 2 * B, env.action_size)).astype(np.float32)
     actions[: k.T, :B] = k.actions
