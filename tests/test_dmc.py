@@ -94,7 +94,9 @@ TASKS = {
     "cheetah-run": Task("cheetah", "run", qpos=1e-5, n_resets=64, bounded_resets=False),
     "reacher-easy": Task("reacher", "easy", qpos=1e-5),
     "reacher-hard": Task("reacher", "hard", qpos=1e-5),
-    "finger-spin": Task("finger", "spin", qpos=1e-4, contact_free_resets=True),
+    "finger-spin": Task(
+        "finger", "spin", qpos=1e-4, contact_free_resets=True, fast_compile=("reset",)
+    ),
     "finger-turn-easy": Task(
         "finger", "turn_easy", qpos=1e-4, contact_free_resets=True, fast_compile=("reset",)
     ),
@@ -727,13 +729,15 @@ def test_early_exit_line_search_gives_the_same_trajectories(name):
     rng = np.random.default_rng(1)
     actions = jnp.asarray(rng.uniform(-1, 1, (20, 3, scan.action_size)), jnp.float32)
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
+    # One reset for both (cheetah's settles with the default early exit, which
+    # check_cheetah_settling holds to MuJoCo C): the steps are what differ.
+    start = jax.jit(jax.vmap(early.reset)).lower(keys).compile(FAST_COMPILE)(keys)
 
     def rollout(env):
-        def run(keys, actions):
-            s = jax.vmap(env.reset)(keys)
+        def run(s, actions):
             return jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a),) * 2, s, actions)[1]
 
-        return jax.jit(run).lower(keys, actions).compile(FAST_COMPILE)(keys, actions)
+        return jax.jit(run).lower(start, actions).compile(FAST_COMPILE)(start, actions)
 
     want, got = rollout(scan), rollout(early)
     # Same iterates; XLA compiles the two loop bodies apart, so float32

@@ -246,7 +246,8 @@ def test_reset_pool_is_refilled_every_reset_every_chunks():
 
 
 def test_reset_pool_draws_fresh_states_at_each_refill():
-    exp = tiny(env="pendulum-swingup", chunk_steps=50, prefill_steps=50, total_steps=200,
+    # No prefill: all four chunks run the one (train) program.
+    exp = tiny(env="pendulum-swingup", chunk_steps=50, prefill_steps=0, total_steps=200,
                buffer_capacity=400, reset_every=2, hidden=[8], batch_size=8)
     assert exp.train.reset_pool == 2  # one 1000-step episode can end in 100 steps
     runner = runner_for(exp)
