@@ -95,6 +95,11 @@ class DeterministicActor(nn.Module):
 MATMUL_DTYPES = {"float32": None, "bfloat16": jnp.bfloat16}
 
 
+def compute_dtype(matmul_dtype: str):
+    """The layers' ``dtype`` for a config's ``matmul_dtype`` name."""
+    return MATMUL_DTYPES[matmul_dtype]
+
+
 def init_actor_critic(key: jax.Array, obs_size: int, action_size: int, actor: nn.Module,
                       critic: nn.Module):
     """Fresh ``(actor_params, critic_params)`` for SAC and TD3: one key each,
@@ -103,11 +108,6 @@ def init_actor_critic(key: jax.Array, obs_size: int, action_size: int, actor: nn
     obs = jnp.zeros((1, obs_size), jnp.float32)
     act = jnp.zeros((1, action_size), jnp.float32)
     return actor.init(k_actor, obs), critic.init(k_critic, obs, act)
-
-
-def compute_dtype(matmul_dtype: str):
-    """The layers' ``dtype`` for a config's ``matmul_dtype`` name."""
-    return MATMUL_DTYPES[matmul_dtype]
 
 
 def squash_log_std(raw: jax.Array) -> jax.Array:
