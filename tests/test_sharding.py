@@ -12,8 +12,8 @@ from rcjax.config import ConfigError, local_devices
 
 
 def test_sharded_runs_equal_the_single_device_program():
-    env = dict(os.environ, JAX_PLATFORMS="cpu",
-               XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4"
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=flags.strip())  # keeps conftest's level
     script = os.path.join(os.path.dirname(__file__), "scripts", "shard_check.py")
     out = subprocess.run([sys.executable, script], capture_output=True, text=True, env=env,
                          timeout=600)
