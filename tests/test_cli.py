@@ -126,9 +126,12 @@ def test_hydra_multirun_runs_each_job_in_its_own_directory(tmp_path):
 
 @pytest.mark.parametrize("curriculum", ["rc", "none"])  # RC-SAC, RC-TD3 / SAC, TD3
 def test_mobile_robot_trains_with_sac_and_td3_and_reports_success(tmp_path, curriculum):
-    tiny = [a for a in TINY if not a.startswith("env=")]
+    # No prefill: its program is the env-agnostic one the probe runs test, and
+    # compiling it for this env's planner-heavy reset cost ~17 s of each job.
+    tiny = [a for a in TINY if not a.startswith(("env=", "prefill_steps="))]
     out = cli("-m", *tiny, "env=mobile-robot", "algo=sac,td3", f"curriculum={curriculum}",
-              "total_steps=300", "reset_pool=4", f"hydra.sweep.dir={tmp_path}/sweep",
+              "prefill_steps=0", "total_steps=300", "reset_pool=4",
+              f"hydra.sweep.dir={tmp_path}/sweep",
               cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     for job in ("0", "1"):
