@@ -30,7 +30,7 @@ def uniform_actions(obs: jax.Array, key: jax.Array, action_size: int) -> jax.Arr
 
 
 def build(name: str, batch: int, steps: int, physics: str | None = None,
-          line_search: str | None = None, action_fn=uniform_actions):
+          line_search: str | None = None, action_fn=uniform_actions, env=None):
     """Compiled rollout of ``steps`` vmapped steps, its input state, its
     compile time and the env.
 
@@ -38,9 +38,12 @@ def build(name: str, batch: int, steps: int, physics: str | None = None,
     (``envs.dmc.base.PHYSICS``); ``line_search``: ``scan`` or ``early_exit``
     (``envs.dmc.line_search``); ``None`` is the env's default.
     ``action_fn(obs, key, action_size)`` maps the batch's observations to its
-    actions (default: uniform random, as the prefill's)."""
+    actions (default: uniform random, as the prefill's). ``env``: one already
+    made (its own options stand; ``physics`` and ``line_search`` must be None)."""
     options = {k: v for k, v in (("physics", physics), ("line_search", line_search)) if v}
-    env = envs.make(name, **options)
+    if env is not None and options:
+        raise ValueError(f"build: pass {sorted(options)} to envs.make with the env, not here")
+    env = envs.make(name, **options) if env is None else env
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     state = jax.jit(jax.vmap(env.reset))(keys)
 

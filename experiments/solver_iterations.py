@@ -85,7 +85,8 @@ def build_policy(name: str, batch: int, steps: int, physics: str):
     """As ``bench_envs.build``, with the actions of the trainer's initial SAC actor."""
     exp = resolve(flat_defaults(env=name, seeds=1, physics=physics))
     cfg, hp = exp.train.agent, jax.tree.map(lambda x: x[0], exp.hparams.agent)
-    env = envs.make(name, **exp.env_kwargs)
+    # The trainer's env (its kwargs), with MJX's own line search as count() needs.
+    env = envs.make(name, **{**exp.env_kwargs, "line_search": "scan"})
     k_agent = init_keys(exp.keys()[0]).agent
     agent = sac.init(k_agent, env.observation_size, env.action_size, cfg, hp)
 
@@ -93,7 +94,7 @@ def build_policy(name: str, batch: int, steps: int, physics: str):
         keys = jax.random.split(key, obs.shape[0])
         return jax.vmap(lambda o, k: sac.act(agent, o, k, cfg, hp))(obs, keys)
 
-    return build(name, batch, steps, physics, "scan", action_fn=act)
+    return build(name, batch, steps, action_fn=act, env=env)
 
 
 def count(name: str, batch: int, steps: int, physics: str, actions: str = "uniform") -> dict:
