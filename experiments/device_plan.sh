@@ -18,7 +18,8 @@
 # suite at N = 1 (Brax in its own call: with rcjax's N = 1 first it needs
 # more than 280 s), 8, 32, 64 and mobile-robot at N = 1, 8, 32, 64. Session
 # 10: none (twelve calls: two machines taken back mid-call, none other
-# started). Session 11: none (no machine started in 17 calls). Owed, in
+# started). Session 11: none (no machine started in 17 calls). Session 12:
+# none (nine calls, 17:09-19:28 UTC: eight found no machine, one refused). Owed, in
 # this order (a call of ~300 s at most each, as a call the pool takes back
 # returns nothing: twice in session 5, twice in 7, twice in 10):
 #   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
