@@ -19,9 +19,9 @@
 # more than 280 s), 8, 32, 64 and mobile-robot at N = 1, 8, 32, 64. Session
 # 10: none (twelve calls: two machines taken back mid-call, none other
 # started). Session 11: none (no machine started in 17 calls). Session 12:
-# none (nine calls, 17:09-19:28 UTC: eight found no machine, one refused). Owed, in
-# this order (a call of ~300 s at most each, as a call the pool takes back
-# returns nothing: twice in session 5, twice in 7, twice in 10):
+# none (nine calls, 17:09-19:28 UTC: eight found no machine, one refused).
+# Owed, in this order (a call of ~300 s at most each, as a call the pool
+# takes back returns nothing: twice in session 5, twice in 7, twice in 10):
 #   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
 #   copies per step against the env's), phases-cheetah (both reset_every on
 #   one lease, ~300 s), RUNS=1 phases
