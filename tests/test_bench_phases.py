@@ -27,7 +27,11 @@ def test_phases_compose_to_the_trainers_chunk(prefilled):
     learn = jax.jit(jax.vmap(bench_phases.learn_phase(cfg)))
     phased = learn(hp, collect(hp, reset(hp, ts)))
     whole = jax.jit(jax.vmap(lambda h, s: trainer.chunk(cfg, env, h, s)[0]))(hp, ts)
-    chex.assert_trees_all_close(phased.buffer, whole.buffer, atol=0, rtol=0)
+    # Two programs, compiled apart: the env's float32 rounding may differ in
+    # the last bits (obs by 5e-7 with XLA's older CPU fusion emitter), so the
+    # buffer's observations get the env state's tolerance; its integer leaves
+    # (indices, flags) must still be equal, as any difference is >= 1.
+    chex.assert_trees_all_close(phased.buffer, whole.buffer, atol=1e-6, rtol=0)
     chex.assert_trees_all_close(phased.env_state, whole.env_state, atol=1e-6)
     chex.assert_trees_all_equal(phased.pool, whole.pool)
     chex.assert_trees_all_equal(phased.pool_index, whole.pool_index)
@@ -43,10 +47,10 @@ def test_random_collect_is_the_prefills_collection(prefilled):
     collect = jax.jit(jax.vmap(bench_phases.collect_phase(cfg, env, random_actions=True)))
     phased = collect(hp, reset(hp, ts))
     whole = jax.jit(jax.vmap(lambda h, s: trainer.chunk(cfg, env, h, s, prefill=True)[0]))(hp, ts)
-    chex.assert_trees_all_equal(phased.buffer, whole.buffer)
+    chex.assert_trees_all_close(phased.buffer, whole.buffer, atol=1e-6, rtol=0)  # as above
     chex.assert_trees_all_close(phased.env_state, whole.env_state, atol=1e-6)
-    # The policy's actions differ from these uniform ones, so equality shows the flag
-    # reached _collect.
+    # The policy's actions differ from these uniform ones by far more than the
+    # tolerance, so agreement shows the flag reached _collect.
 
 
 def test_measure_reports_each_phase():

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 import types
 from collections.abc import Callable
 
@@ -131,6 +132,13 @@ N_RESETS_DM = 400
 LONG = 300  # steps of the long random rollout
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
 FULL_COMPILE = {"xla_backend_optimization_level": 3}  # XLA's default (conftest sets 0)
+# The fusion emitter that conftest.py turns off where it can, back on: the
+# line-search test's tolerance was measured with it.
+NEW_EMITTER = (
+    {"xla_cpu_use_fusion_emitters": True}
+    if "--xla_cpu_use_fusion_emitters=false" in os.environ.get("XLA_FLAGS", "")
+    else {}
+)
 
 
 def _flat(obs) -> np.ndarray:
@@ -731,18 +739,20 @@ def test_early_exit_line_search_gives_the_same_trajectories(name):
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
     # One reset for both (cheetah's settles with the default early exit, which
     # check_cheetah_settling holds to MuJoCo C): the steps are what differ.
-    start = jax.jit(jax.vmap(early.reset)).lower(keys).compile(FAST_COMPILE)(keys)
+    opts = {**FAST_COMPILE, **NEW_EMITTER}
+    start = jax.jit(jax.vmap(early.reset)).lower(keys).compile(opts)(keys)
 
     def rollout(env):
         def run(s, actions):
             return jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a),) * 2, s, actions)[1]
 
-        return jax.jit(run).lower(start, actions).compile(FAST_COMPILE)(start, actions)
+        return jax.jit(run).lower(start, actions).compile(opts)(start, actions)
 
     want, got = rollout(scan), rollout(early)
     # Same iterates; XLA compiles the two loop bodies apart, so float32
     # rounding may differ: walker's qvel by 2e-4 of 40 at this optimisation
-    # level (bit-identical at the default level), cheetah not at all.
+    # level (bit-identical at the default level; 1.8e-3 with the older
+    # fusion emitter, which conftest.py uses elsewhere), cheetah not at all.
     for got_x, want_x, what in ((got.data.physics.qpos, want.data.physics.qpos, "qpos"),
                                 (got.data.physics.qvel, want.data.physics.qvel, "qvel"),
                                 (got.obs, want.obs, "obs"), (got.r_base, want.r_base, "r_base")):
