@@ -20,8 +20,8 @@
 # 10: none (twelve calls: two machines taken back mid-call, none other
 # started). Session 11: none (no machine started in 17 calls). Session 12:
 # none (nine calls, 17:09-19:28 UTC: eight found no machine, one refused).
-# Session 13: none (15 calls, 20:11-21:42 UTC: eight found no machine,
-# seven refused; one of them for an H100).
+# Session 13: none (17 calls, 20:11-22:22 UTC: eight found no machine, one
+# of them for an H100; eight refused; the last found too little time left).
 # Owed, in this order (a call of ~300 s at most each, as a call the pool
 # takes back returns nothing: twice in session 5, twice in 7, twice in 10):
 #   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
