@@ -10,6 +10,7 @@
 #   bash experiments/device_plan.sh phases-cheetah "$OUT" # issue 6: the same, cheetah-run N = 1, reset_every 1 vs 10
 #   bash experiments/device_plan.sh suite ENV "$OUT"      # issue 6: the N = 1 pair with Brax, then N = 64, 8, 32
 #   bash experiments/device_plan.sh collect-trace "$OUT"  # issue 6: walker-run traces, env at batch 1 against a chunk at N = 1 (~250 s)
+#   bash experiments/device_plan.sh brax-buffer "$OUT"    # issue 6: Brax SAC on mobile-robot, 100k against 1M buffer rows (~200 s)
 # Measured so far: envs-fast (session 5), walker32 (session 6), envs-faithful
 # (session 7, H200); session 8 (H200): walker phases at N = 1 and 64 (bf16's
 # float32 row), the mobile-robot suite at N = 1 (with Brax) and 64, its bf16
@@ -112,5 +113,16 @@ case $stage in
     timeout 560 python -m experiments.bench_suite --env "$env" --runs ${RUNS:-1 64 8 32} --chunks 1 \
       "${brax[@]}" --out "$out/suite_$env.jsonl" > "$out/suite_$env.log" 2>&1
     echo "suite $env: rc=$?"; tail -12 "$out/suite_$env.log" | grep -v '^{' ;;
-  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker32, walker, bf16, phases, phases-cheetah, collect-trace, suite" >&2; exit 2 ;;
+  brax-buffer)
+    out=${1:?out}
+    # Is Brax's 2.3 ms per mobile-robot agent-step its buffer? Its insert
+    # returns the whole buffer from a lax.cond (the roll); if the GPU copies
+    # it each step, the step time follows the capacity.
+    for cap in 100000 1000000; do
+      timeout 150 python -m experiments.bench_brax_sac --env mobile-robot --steps 2000 \
+        --max-replay $cap --out "$out/brax_mobile_$cap.json" > "$out/brax_mobile_$cap.log" 2>&1
+      echo "brax max_replay $cap: rc=$?"
+      grep -m1 "^{" "$out/brax_mobile_$cap.log" | grep -o '"agent_steps_per_s": [0-9.]*'
+    done ;;
+  *) echo "unknown stage $stage; allowed: envs-fast, envs-faithful, walker32, walker, bf16, phases, phases-cheetah, collect-trace, suite, brax-buffer" >&2; exit 2 ;;
 esac
