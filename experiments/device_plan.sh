@@ -26,8 +26,8 @@
 # Owed, in this order (a call of ~300 s at most each, as a call the pool
 # takes back returns nothing: twice in session 5, twice in 7, twice in 10):
 #   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
-#   copies per step against the env's), phases-cheetah (both reset_every on
-#   one lease, ~300 s), RUNS=1 phases
+#   copies per step against the env's), brax-buffer (new in session 14,
+#   ~200 s), phases-cheetah (both reset_every on one lease, ~300 s), RUNS=1 phases
 #   (its collection with uniform actions, new in session 9: is walker's
 #   collect - env of 1.05 ms at N = 1 the policy or the loop's own?),
 #   walker (~380 s), RUNS=8 phases. (bf16 on walker: both dtypes need
