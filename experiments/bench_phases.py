@@ -92,13 +92,15 @@ def measure(env_name: str, runs: int, repeats: int = 3, buffer_capacity: int = 1
               "learn": learn_phase(cfg)}
     jitted = {name: jax.jit(jax.vmap(f), donate_argnums=1) for name, f in phases.items()}
     t = time.perf_counter()
+    # Trace in this thread (tracing builds flax modules, which is not
+    # thread-safe: two tracers once raced in CI), compile in the pool.
+    lowered = {name: f.lower(hp, ts)
+               for name, f in {**jitted, "chunk": runner.train, "prefill": runner.prefill}.items()}
     with ThreadPoolExecutor(7) as pool:
-        env_job = pool.submit(bench_envs.build, env_name, runs, cfg.chunk_steps,
-                              exp.env_kwargs.get("physics"))
-        jobs = {name: pool.submit(lambda f: f.lower(hp, ts).compile(), f)
-                for name, f in {**jitted, "chunk": runner.train, "prefill": runner.prefill}.items()}
+        jobs = {name: pool.submit(lo.compile) for name, lo in lowered.items()}
+        env_rollout, env_state, _, _ = bench_envs.build(env_name, runs, cfg.chunk_steps,
+                                                        exp.env_kwargs.get("physics"))
         compiled = {name: j.result() for name, j in jobs.items()}
-        env_rollout, env_state, _, _ = env_job.result()
     compile_s = time.perf_counter() - t
     ts, _ = compiled["prefill"](hp, ts)  # a buffer to sample from
 
