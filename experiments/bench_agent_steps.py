@@ -58,9 +58,10 @@ def measure(env_name: str, runs: int, algo: str, chunks: int, buffer_capacity: i
     ts = jax.block_until_ready(runner.init(exp.hparams, exp.keys()))
     init_s = time.perf_counter() - t
     t = time.perf_counter()
+    # Trace here (flax's module construction is not thread-safe), compile in the pool.
+    lowered = [f.lower(exp.hparams, ts) for f in (runner.prefill, runner.train)]
     with ThreadPoolExecutor(2) as pool:
-        prefill, train = pool.map(lambda f: f.lower(exp.hparams, ts).compile(),
-                                  (runner.prefill, runner.train))
+        prefill, train = pool.map(lambda lo: lo.compile(), lowered)
     compile_s = time.perf_counter() - t
     state_bytes = sum(x.nbytes for x in jax.tree.leaves(ts))
     buffer_bytes = sum(x.nbytes for x in jax.tree.leaves(ts.buffer))  # all runs
