@@ -5,9 +5,9 @@
     python -m experiments.bench_envs --env walker-run --line-search scan early_exit
 
 The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. The
-(env, batch) programs are compiled ahead of time in waves of parallel threads
-(XLA compiles without the GIL), then each is timed alone: compile time is
-reported apart and does not overlap any timing.
+(env, batch) programs are traced one by one and compiled ahead of time in waves
+of parallel threads (XLA compiles without the GIL), then each is timed alone:
+compile time (tracing included) is reported apart and overlaps no timing.
 """
 
 from __future__ import annotations
@@ -29,10 +29,10 @@ def uniform_actions(obs: jax.Array, key: jax.Array, action_size: int) -> jax.Arr
     return jax.random.uniform(key, (obs.shape[0], action_size), minval=-1.0, maxval=1.0)
 
 
-def build(name: str, batch: int, steps: int, physics: str | None = None,
+def lower(name: str, batch: int, steps: int, physics: str | None = None,
           line_search: str | None = None, action_fn=uniform_actions, env=None):
-    """Compiled rollout of ``steps`` vmapped steps, its input state, its
-    compile time and the env.
+    """The traced (not yet compiled) rollout of ``steps`` vmapped steps, its
+    input state, the seconds its tracing took and the env.
 
     ``physics`` (DM Control tasks only): ``faithful`` or ``fast``
     (``envs.dmc.base.PHYSICS``); ``line_search``: ``scan`` or ``early_exit``
@@ -54,8 +54,24 @@ def build(name: str, batch: int, steps: int, physics: str | None = None,
         return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
 
     t = time.perf_counter()
-    compiled = jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile()
-    return compiled, state, time.perf_counter() - t, env
+    lowered = jax.jit(rollout).lower(state, jax.random.PRNGKey(1))
+    return lowered, state, time.perf_counter() - t, env
+
+
+def compile_lowered(lowered_case):
+    """``lower``'s result compiled: the program, its state, the seconds of
+    tracing and compiling, and the env. Thread-safe, unlike tracing."""
+    lowered, state, trace_s, env = lowered_case
+    t = time.perf_counter()
+    compiled = lowered.compile()
+    return compiled, state, trace_s + time.perf_counter() - t, env
+
+
+def build(name: str, batch: int, steps: int, physics: str | None = None,
+          line_search: str | None = None, action_fn=uniform_actions, env=None):
+    """Compiled rollout of ``steps`` vmapped steps, its input state, its
+    compile time (tracing included) and the env; the arguments are ``lower``'s."""
+    return compile_lowered(lower(name, batch, steps, physics, line_search, action_fn, env))
 
 
 def measure(name: str, batch: int, steps: int, built=None, physics: str | None = None,
@@ -104,8 +120,11 @@ def main() -> None:
     for start in range(0, len(cases), args.compile_threads):
         wave = cases[start:start + args.compile_threads]
         t = time.perf_counter()
+        # Traced here, one by one (tracing is not thread-safe), compiled in the pool.
+        lowered = [lower(name, b, args.steps, ph, ls) for name, b, ph, ls in wave]
         with ThreadPoolExecutor(len(wave)) as pool:
-            built = list(pool.map(lambda c: build(c[0], c[1], args.steps, c[2], c[3]), wave))
+            built = list(pool.map(compile_lowered, lowered))
+        del lowered
         print(f"compiled {len(wave)} programs in {time.perf_counter() - t:.1f} s", flush=True)
         for (name, b, ph, ls), bt in zip(wave, built):
             r = measure(name, b, args.steps, bt, ph, ls)
