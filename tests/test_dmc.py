@@ -739,7 +739,9 @@ def test_early_exit_line_search_gives_the_same_trajectories(name):
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
     # One reset for both (cheetah's settles with the default early exit, which
     # check_cheetah_settling holds to MuJoCo C): the steps are what differ.
-    opts = {**FAST_COMPILE, **NEW_EMITTER}
+    # Only walker's tolerance needs the newer emitter; cheetah compiles faster
+    # with conftest's older one and stays well inside it (below).
+    opts = {**FAST_COMPILE, **(NEW_EMITTER if name == "walker-run" else {})}
     start = jax.jit(jax.vmap(early.reset)).lower(keys).compile(opts)(keys)
 
     def rollout(env):
@@ -752,7 +754,8 @@ def test_early_exit_line_search_gives_the_same_trajectories(name):
     # Same iterates; XLA compiles the two loop bodies apart, so float32
     # rounding may differ: walker's qvel by 2e-4 of 40 at this optimisation
     # level (bit-identical at the default level; 1.8e-3 with the older
-    # fusion emitter, which conftest.py uses elsewhere), cheetah not at all.
+    # fusion emitter, which conftest.py uses elsewhere); cheetah's not at all
+    # with the newer emitter and its qvel by 1.7e-5 with the older one.
     for got_x, want_x, what in ((got.data.physics.qpos, want.data.physics.qpos, "qpos"),
                                 (got.data.physics.qvel, want.data.physics.qvel, "qvel"),
                                 (got.obs, want.obs, "obs"), (got.r_base, want.r_base, "r_base")):
