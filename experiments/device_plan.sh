@@ -24,7 +24,9 @@
 # Session 13: none (17 calls, 20:11-22:22 UTC: eight found no machine, one
 # of them for an H100; eight refused; the last found too little time left).
 # Session 14: none (12 calls, 23:14-01:03 UTC, on both kinds: none found a
-# machine; 1,441 s of the 1,800 s budget went on the attempts).
+# machine; 1,441 s of the 1,800 s budget went on the attempts). Session 15:
+# none (19 calls, 02:31-03:45 UTC: 15 found no machine, 3 refused; the one
+# machine that started ran on a new checkout without `.whl`, built after).
 # Owed, in this order (a call of ~300 s at most each, as a call the pool
 # takes back returns nothing: twice in session 5, twice in 7, twice in 10):
 #   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
