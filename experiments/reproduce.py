@@ -1,0 +1,347 @@
+"""Run one of the paper's figures or tables, then report it (SPEC section 7).
+
+    python -m experiments.reproduce list
+    python -m experiments.reproduce run fig_resets --dry-run
+    python -m experiments.reproduce run fig_resets --set total_steps=200000   # shortened
+    python -m experiments.reproduce report fig_resets
+
+Each experiment is a YAML file in ``experiments/paper/``: the envs, the jobs
+(one static choice each: algorithm, curriculum, switch, ...) and the overrides
+they share. ``run`` trains every (env, job) as one ``python -m rcjax.train``
+program (its seeds and ``w_target`` values vmapped inside), in
+``<root>/<experiment>/<env>/<job>/``; a finished job is skipped and an
+interrupted one resumed, so ``run`` may simply be started again.
+
+``report`` reads those run directories and writes ``report.md`` (per run the
+mean of each metric over its last 50k training steps, then mean +- std over
+seeds, as the paper's tables) and one PNG of curves per metric (the mean over
+seeds, Savitzky-Golay smoothed as the paper's figures, +- std shaded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import os
+import re
+import subprocess
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from rcjax.config import ConfigError, check_keys
+
+PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper")
+# The average reward at a fixed weight, from the logged terms:
+# r_w = (1 - w) r_base + w r_aux (paper eq. 1; fig. ms_weights uses w = 0.5).
+_FIXED_W = re.compile(r"^r_w=([0-9.]+)$")
+
+
+class ReproduceError(ValueError):
+    """A bad experiment name, file or run directory, in one line."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One paper figure or table: the (env, job) programs that make it."""
+
+    name: str
+    title: str
+    envs: tuple[str, ...]
+    jobs: dict[str, tuple[str, ...]]  # label -> rcjax.train overrides
+    common: tuple[str, ...] = ()
+    per_env: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    metrics: tuple[str, ...] = ("r_base", "r_w_target")
+    smooth: int = 200  # Savitzky-Golay window, in logged chunks
+    last_steps: int = 50_000
+
+    def overrides(self, env: str, job: str, extra=()) -> list[str]:
+        """The ``rcjax.train`` arguments of one program (later ones win)."""
+        return [f"env={env}", *self.common, *self.per_env.get(env, ()), *self.jobs[job], *extra]
+
+    def run_dir(self, root: str, env: str, job: str) -> str:
+        """``<root>/<experiment>/<env>/<job>``, the job's label made a safe name."""
+        return os.path.join(root, self.name, env, re.sub(r"[^A-Za-z0-9_.-]+", "_", job))
+
+
+def names() -> list[str]:
+    return sorted(os.path.splitext(os.path.basename(p))[0]
+                  for p in glob.glob(os.path.join(PAPER_DIR, "*.yaml")))
+
+
+def load(name: str) -> Experiment:
+    path = os.path.join(PAPER_DIR, f"{name}.yaml")
+    if not os.path.exists(path):
+        raise ReproduceError(f"experiment {name!r} is not known; allowed: {', '.join(names())}")
+    with open(path) as f:
+        raw = yaml.safe_load(f)
+    allowed = {"title", "envs", "jobs", "common", "per_env", "metrics", "smooth", "last_steps"}
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise ReproduceError(f"{path}: key {unknown[0]!r} is not known; "
+                             f"allowed: {', '.join(sorted(allowed))}")
+    overrides = [*raw.get("common", ()), *(a for v in raw["jobs"].values() for a in v),
+                 *(a for v in (raw.get("per_env") or {}).values() for a in v)]
+    try:
+        check_keys(a.split("=", 1)[0] for a in overrides)
+    except ConfigError as e:
+        raise ReproduceError(f"{path}: {e}") from None
+    return Experiment(
+        name=name, title=raw["title"], envs=tuple(raw["envs"]),
+        jobs={k: tuple(v) for k, v in raw["jobs"].items()},
+        common=tuple(raw.get("common", ())),
+        per_env={k: tuple(v) for k, v in (raw.get("per_env") or {}).items()},
+        metrics=tuple(raw.get("metrics", Experiment.metrics)),
+        smooth=int(raw.get("smooth", Experiment.smooth)),
+        last_steps=int(raw.get("last_steps", Experiment.last_steps)),
+    )
+
+
+# ------------------------------------------------------------------ running
+
+def _last_step(run_dir: str) -> int:
+    path = os.path.join(run_dir, "metrics.csv")
+    if not os.path.exists(path):
+        return 0
+    with open(path, newline="") as f:
+        return max((int(r["step"]) for r in csv.DictReader(f)), default=0)
+
+
+def _total_steps(run_dir: str) -> int:
+    with open(os.path.join(run_dir, "config.yaml")) as f:
+        return int(yaml.safe_load(f)["total_steps"])
+
+
+def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] | None]]:
+    """(run_dir, rcjax.train arguments) per program; None where it has finished.
+    A started program is resumed (``extra`` may then only lengthen it)."""
+    out = []
+    for env in exp.envs:
+        for job in exp.jobs:
+            run_dir = exp.run_dir(root, env, job)
+            if not os.path.exists(os.path.join(run_dir, "config.yaml")):
+                out.append((run_dir, [*exp.overrides(env, job, extra), f"run_dir={run_dir}"]))
+                continue
+            resume = [f"resume={run_dir}", *(a for a in extra if a.startswith("total_steps="))]
+            total = next((int(a.split("=", 1)[1]) for a in resume[1:]), _total_steps(run_dir))
+            out.append((run_dir, None if _last_step(run_dir) >= total else resume))
+    return out
+
+
+def run(exp: Experiment, root: str, extra=(), dry_run: bool = False) -> int:
+    """Trains every unfinished program in turn; returns how many failed."""
+    failed = 0
+    for run_dir, args in commands(exp, root, extra):
+        if args is None:
+            print(f"done already: {run_dir}", flush=True)
+            continue
+        cmd = [sys.executable, "-m", "rcjax.train", *args]
+        print(" ".join(cmd[1:]), flush=True)
+        if not dry_run and subprocess.run(cmd).returncode != 0:
+            failed += 1
+            print(f"failed: {run_dir}", file=sys.stderr, flush=True)
+    return failed
+
+
+# ---------------------------------------------------------------- reporting
+
+def read_runs(run_dir: str, metrics) -> dict[int, dict]:
+    """run index -> {"seed", "w_target", "step": [chunks], metric: [chunks]}."""
+    path = os.path.join(run_dir, "metrics.csv")
+    if not os.path.exists(path):
+        raise ReproduceError(f"{run_dir} has no metrics.csv (run it first)")
+    rows = defaultdict(list)
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            rows[int(r["run"])].append(r)
+    out = {}
+    for run_index, rs in sorted(rows.items()):
+        rs.sort(key=lambda r: int(r["step"]))
+        one = {"seed": int(rs[0]["seed"]), "w_target": float(rs[0]["w_target"]),
+               "step": np.asarray([int(r["step"]) for r in rs])}
+        for m in metrics:
+            one[m] = np.asarray([_metric(r, m) for r in rs])
+        out[run_index] = one
+    return out
+
+
+def _metric(row: dict, name: str) -> float:
+    fixed = _FIXED_W.match(name)
+    if fixed:
+        w = float(fixed.group(1))
+        return (1.0 - w) * float(row["r_base"]) + w * float(row["r_aux"])
+    if name not in row:
+        raise ReproduceError(f"metric {name!r} is not in metrics.csv; "
+                             f"it has: {', '.join(row)} (or r_w=<weight>)")
+    value = row[name]
+    return float(value) if value != "" else np.nan
+
+
+def final_value(step: np.ndarray, values: np.ndarray, last_steps: int) -> float:
+    """The mean over the chunks of the last ``last_steps`` training steps
+    (a chunk's ``step`` is the env step it ends at)."""
+    window = values[step > step[-1] - last_steps]
+    # An env without the metric (success_rate on DM Control) logs it empty.
+    return float(np.nanmean(window)) if np.isfinite(window).any() else np.nan
+
+
+def mean_std(values) -> tuple[float, float, int]:
+    """Mean and sample standard deviation (ddof 1; 0 for one seed) over seeds."""
+    v = np.asarray(values, np.float64)
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0, len(v)
+
+
+def smooth(y: np.ndarray, window: int) -> np.ndarray:
+    """Savitzky-Golay, polyorder 2 (the paper's figures), over ``window``
+    points or the whole curve where it is shorter; under 5 points it stays raw."""
+    from scipy.signal import savgol_filter
+
+    w = min(window, len(y))
+    return savgol_filter(y, w, 2) if w >= 5 else np.asarray(y, np.float64)
+
+
+def collect(exp: Experiment, root: str) -> dict:
+    """(env, job, w_target) -> {"final": {metric: [per seed]}, "curves": ...}."""
+    groups = {}
+    for env in exp.envs:
+        for job in exp.jobs:
+            run_dir = exp.run_dir(root, env, job)
+            for one in read_runs(run_dir, exp.metrics).values():
+                g = groups.setdefault((env, job, one["w_target"]),
+                                      {"final": defaultdict(list), "curves": defaultdict(list),
+                                       "step": one["step"], "total": int(one["step"][-1])})
+                for m in exp.metrics:
+                    g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
+                    g["curves"][m].append(one[m])
+    return groups
+
+
+def table(exp: Experiment, groups: dict, metric: str) -> str:
+    """Markdown: a row per env (and w_target where several), a column per job."""
+    ws = sorted({w for _, _, w in groups})
+    lines = ["| env | " + ("w_target | " if len(ws) > 1 else "") + " | ".join(exp.jobs) + " |",
+             "|---|" + ("---|" if len(ws) > 1 else "") + "---|" * len(exp.jobs)]
+    per_job = defaultdict(list)
+    for env in exp.envs:
+        for w in ws:
+            cells = []
+            for job in exp.jobs:
+                g = groups.get((env, job, w))
+                if g is None:
+                    cells.append("")
+                    continue
+                mean, std, n = mean_std(g["final"][metric])
+                if not np.isfinite(mean):
+                    cells.append("")
+                    continue
+                per_job[job].append(mean)
+                cells.append(f"{mean:.3f} ± {std:.3f}")
+            if any(cells):
+                lines.append(f"| {env} | " + (f"{w:g} | " if len(ws) > 1 else "")
+                             + " | ".join(cells) + " |")
+    if len(exp.envs) > 1:
+        lines.append("| mean over rows | " + (" | " if len(ws) > 1 else "") + " | ".join(
+            f"{np.mean(per_job[j]):.3f}" if per_job[j] else "" for j in exp.jobs) + " |")
+    return "\n".join(lines)
+
+
+def plot(exp: Experiment, groups: dict, metric: str, path: str) -> bool:
+    """One panel per (env, w_target) that has the metric; False where none has."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = sorted({(env, w) for (env, _, w), g in groups.items()
+                     if np.isfinite(np.asarray(g["final"][metric])).all()},
+                    key=lambda p: (exp.envs.index(p[0]), p[1]))
+    if not panels:
+        return False
+    cols = min(4, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+    for ax, (env, w) in zip(axes.flat, panels):
+        for job in exp.jobs:
+            g = groups.get((env, job, w))
+            if g is None or not np.isfinite(np.asarray(g["final"][metric])).all():
+                continue
+            n = min(len(c) for c in g["curves"][metric])
+            curves = np.stack([c[:n] for c in g["curves"][metric]])
+            mean = smooth(np.nanmean(curves, 0), exp.smooth)
+            std = smooth(np.nanstd(curves, 0), exp.smooth)
+            x = g["step"][:n]
+            ax.plot(x, mean, label=job)
+            ax.fill_between(x, mean - std, mean + std, alpha=0.2)
+        ax.set_title(env if len({p[1] for p in panels}) == 1 else f"{env}, w_target {w:g}")
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(metric)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
+def report(exp: Experiment, root: str) -> str:
+    """Writes ``report.md`` and ``<metric>.png`` next to the runs; returns the
+    report's path."""
+    groups = collect(exp, root)
+    out_dir = os.path.join(root, exp.name)
+    totals = sorted({g["total"] for g in groups.values()})
+    seeds = sorted({len(g["final"][exp.metrics[0]]) for g in groups.values()})
+    lines = [f"# {exp.title}", "",
+             f"Training steps per run: {', '.join(map(str, totals))}; seeds per cell: "
+             f"{', '.join(map(str, seeds))}. Each cell: per run, the mean over its last "
+             f"{exp.last_steps:,} training steps; then mean ± std (ddof 1) over seeds.", ""]
+    for m in exp.metrics:
+        png = f"{m.replace('=', '')}.png"
+        lines += [f"## {m}", ""]
+        if plot(exp, groups, m, os.path.join(out_dir, png)):
+            lines += [table(exp, groups, m), "",
+                      f"![{m}]({png}) (mean over seeds, Savitzky-Golay smoothed over "
+                      f"{exp.smooth} chunks or the whole curve if shorter, polyorder 2; "
+                      f"± std shaded)", ""]
+        else:
+            lines += ["No run logs it.", ""]
+    path = os.path.join(out_dir, "report.md")
+    with open(path, "w") as f:
+        f.write("\n".join(lines))
+    return path
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("list", help="the experiments and their titles")
+    for cmd in ("run", "report"):
+        s = sub.add_parser(cmd)
+        s.add_argument("experiment")
+        s.add_argument("--root", default="runs/paper")
+        if cmd == "run":
+            s.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                           help="rcjax.train overrides for every job (e.g. total_steps=200000)")
+            s.add_argument("--dry-run", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        if args.cmd == "list":
+            for n in names():
+                print(f"{n:28s} {load(n).title}")
+            return 0
+        exp = load(args.experiment)
+        if args.cmd == "run":
+            return 1 if run(exp, args.root, args.set, args.dry_run) else 0
+        print(report(exp, args.root))
+        return 0
+    except ReproduceError as e:
+        print(f"reproduce: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

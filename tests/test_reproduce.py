@@ -1,0 +1,156 @@
+"""experiments.reproduce: the paper's experiments as configs, their runner and
+their report (SPEC sections 2 and 7)."""
+
+import csv
+import os
+
+import numpy as np
+import pytest
+import yaml
+from scipy.signal import savgol_filter
+
+import envs
+from experiments import reproduce
+from rcjax.config import ConfigError, resolve
+
+EXPERIMENTS = reproduce.names()
+
+
+def test_every_paper_figure_and_table_has_a_config():
+    assert EXPERIMENTS == ["fig_ms_weights", "fig_rc_improve", "fig_resets",
+                           "fig_reward_formulations", "fig_switch", "fig_transition"]
+
+
+@pytest.fixture(scope="module")
+def compose():
+    """Hydra's composition of rcjax.train's config, as the CLI makes it."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import rcjax
+
+    conf = os.path.join(os.path.dirname(rcjax.__file__), "conf")
+    with initialize_config_dir(conf, version_base=None):
+        yield lambda overrides: OmegaConf.to_container(
+            hydra_compose("config", overrides=overrides), resolve=True)
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_job_is_a_valid_rcjax_config(name, compose):
+    """Each job resolves as rcjax.train would resolve it, with one env of each
+    family in the experiment (and every env that has its own overrides)."""
+    exp = reproduce.load(name)
+    assert set(exp.envs) <= set(envs.names()), name
+    firsts = {}
+    for env in exp.envs:
+        firsts.setdefault(envs.family(env), env)
+    for env in sorted(set(firsts.values()) | set(exp.per_env)):
+        for job in exp.jobs:
+            args = exp.overrides(env, job) + ["run_dir=/unused"]
+            try:
+                resolve(compose(args))
+            except ConfigError as e:
+                pytest.fail(f"{name}, {env}, {job}: {e}")
+
+
+def test_overrides_are_applied_in_order_and_dirs_are_safe_names(tmp_path):
+    exp = reproduce.load("fig_rc_improve")
+    args = exp.overrides("mobile-robot", "RC-TD3", ["total_steps=1000"])
+    assert args == ["env=mobile-robot", "seeds=3", "w_target=[0.25,0.5,0.75]",
+                    "algo=td3", "curriculum=rc", "total_steps=1000"]
+    exp = reproduce.load("fig_resets")
+    assert exp.run_dir("r", "finger-spin", "RC-SAC reset buffer") == \
+        os.path.join("r", "fig_resets", "finger-spin", "RC-SAC_reset_buffer")
+
+
+def test_an_unknown_experiment_fails_in_one_line(capsys):
+    assert reproduce.main(["run", "fig_nope", "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("reproduce: error: experiment 'fig_nope' is not known; allowed: ")
+    assert "fig_resets" in err and "\n" not in err
+
+
+def test_smoothing_is_scipys_savitzky_golay_with_the_papers_window():
+    y = np.random.default_rng(0).normal(size=500).cumsum()
+    np.testing.assert_array_equal(reproduce.smooth(y, 200), savgol_filter(y, 200, 2))
+    np.testing.assert_array_equal(reproduce.smooth(y[:150], 200), savgol_filter(y[:150], 150, 2))
+    np.testing.assert_array_equal(reproduce.smooth(y[:4], 200), y[:4])
+
+
+def _write_run(run_dir, rows):
+    os.makedirs(run_dir)
+    with open(os.path.join(run_dir, "config.yaml"), "w") as f:
+        yaml.safe_dump({"total_steps": max(r["step"] for r in rows)}, f)
+    with open(os.path.join(run_dir, "metrics.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def test_report_means_the_last_steps_then_seeds(tmp_path):
+    """Hand-computed: chunks of 1000 steps, the last 2000 steps are chunks 5
+    and 6; seed s, chunk c has r_base = 10 s + c and r_aux = -c."""
+    exp = reproduce.Experiment(
+        name="synthetic", title="Synthetic", envs=("walker-run",),
+        jobs={"A": (), "B one": ()}, metrics=("r_base", "r_w=0.5", "success_rate"),
+        smooth=3, last_steps=2000)
+    for job, offset in (("A", 0.0), ("B one", 100.0)):
+        _write_run(exp.run_dir(str(tmp_path), "walker-run", job), [
+            {"chunk": c, "step": 1000 * c, "run": s, "seed": s, "w_target": 0.5,
+             "r_base": 10 * s + c + offset, "r_aux": -c, "success_rate": ""}
+            for c in range(1, 7) for s in range(2)])
+    path = reproduce.report(exp, str(tmp_path))
+    groups = reproduce.collect(exp, str(tmp_path))
+    assert groups[("walker-run", "A", 0.5)]["final"]["r_base"] == [5.5, 15.5]
+    # r_w at w = 0.5: (r_base + r_aux) / 2 = 5 s (+ offset / 2), whatever the chunk.
+    assert groups[("walker-run", "B one", 0.5)]["final"]["r_w=0.5"] == [50.0, 55.0]
+    text = open(path).read()
+    std = np.std([5.5, 15.5], ddof=1)  # 7.071
+    assert f"| walker-run | 10.500 ± {std:.3f} | 110.500 ± {std:.3f} |" in text
+    assert "| walker-run | 2.500 ± 3.536 | 52.500 ± 3.536 |" in text
+    # No success rate on DM Control: no row and no plot.
+    assert text.split("## success_rate")[1].strip() == "No run logs it."
+    assert os.path.exists(tmp_path / "synthetic" / "r_base.png")
+    assert os.path.exists(tmp_path / "synthetic" / "r_w0.5.png")
+    assert not os.path.exists(tmp_path / "synthetic" / "success_rate.png")
+
+
+TINY = ["hidden=[16]", "batch_size=16", "buffer_capacity=1000", "chunk_steps=100",
+        "prefill_steps=200", "progress=false", "compile_cache=null", "tensorboard=false"]
+
+
+def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path, capsys):
+    exp = reproduce.Experiment(
+        name="tiny", title="Tiny", envs=("probe-action",),
+        jobs={"RC-SAC": ("curriculum=rc",)}, common=("seeds=2", *TINY),
+        smooth=5, last_steps=200)
+    root = str(tmp_path)
+    run_dir = exp.run_dir(root, "probe-action", "RC-SAC")
+    assert reproduce.run(exp, root, ["total_steps=300"]) == 0
+    assert reproduce._last_step(run_dir) == 300
+    capsys.readouterr()
+    assert reproduce.run(exp, root, ["total_steps=300"]) == 0
+    assert capsys.readouterr().out.strip() == f"done already: {run_dir}"
+    # Started again for longer: a resume, which keeps the first 300 steps' rows.
+    assert reproduce.commands(exp, root, ["total_steps=500"])[0][1] == \
+        [f"resume={run_dir}", "total_steps=500"]
+    assert reproduce.run(exp, root, ["total_steps=500"]) == 0
+    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted({int(r["step"]) for r in rows}) == [100, 200, 300, 400, 500]
+    # The report's cell, recomputed here from the CSV: steps 400 and 500.
+    finals = [np.mean([float(r["r_base"]) for r in rows
+                       if r["seed"] == s and int(r["step"]) > 300]) for s in ("0", "1")]
+    text = open(reproduce.report(exp, root)).read()
+    assert f"| probe-action | {np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f} |" in text
+
+
+def test_a_misspelt_key_in_a_config_fails_in_one_line(tmp_path, monkeypatch, capsys):
+    (tmp_path / "fig_typo.yaml").write_text(
+        "title: t\nenvs: [walker-run]\njobs:\n  A: [reset_bufer=true]\n")
+    monkeypatch.setattr(reproduce, "PAPER_DIR", str(tmp_path))
+    assert reproduce.main(["run", "fig_typo", "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "fig_typo.yaml: unknown key 'reset_bufer'; allowed keys: " in err
+    assert "\n" not in err
