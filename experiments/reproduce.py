@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
+from experiments.summarize import rows_per_run
 from rcjax.config import ConfigError, check_keys
 
 PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper")
@@ -154,13 +155,8 @@ def read_runs(run_dir: str, metrics) -> dict[int, dict]:
     path = os.path.join(run_dir, "metrics.csv")
     if not os.path.exists(path):
         raise ReproduceError(f"{run_dir} has no metrics.csv (run it first)")
-    rows = defaultdict(list)
-    with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            rows[int(r["run"])].append(r)
     out = {}
-    for run_index, rs in sorted(rows.items()):
-        rs.sort(key=lambda r: int(r["step"]))
+    for run_index, rs in rows_per_run(path).items():
         one = {"seed": int(rs[0]["seed"]), "w_target": float(rs[0]["w_target"]),
                "step": np.asarray([int(r["step"]) for r in rs])}
         for m in metrics:
