@@ -136,10 +136,14 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
 def run(exp: Experiment, root: str, extra=(), dry_run: bool = False) -> int:
     """Trains every unfinished program in turn; returns how many failed."""
     failed = 0
+    kept = [a for a in extra if not a.startswith("total_steps=")]
     for run_dir, args in commands(exp, root, extra):
         if args is None:
             print(f"done already: {run_dir}", flush=True)
             continue
+        if args[0].startswith("resume=") and kept:
+            print(f"resuming {run_dir} with its own config.yaml; not applied: {' '.join(kept)}",
+                  file=sys.stderr, flush=True)
         cmd = [sys.executable, "-m", "rcjax.train", *args]
         print(" ".join(cmd[1:]), flush=True)
         if not dry_run and subprocess.run(cmd).returncode != 0:
