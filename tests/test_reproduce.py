@@ -135,10 +135,14 @@ def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path,
     # Started again for longer: a resume, which keeps the first 300 steps' rows.
     assert reproduce.commands(exp, root, ["total_steps=500"])[0][1] == \
         [f"resume={run_dir}", "total_steps=500"]
-    assert reproduce.run(exp, root, ["total_steps=500"]) == 0
+    capsys.readouterr()
+    assert reproduce.run(exp, root, ["total_steps=500", "seeds=5"]) == 0
+    assert f"resuming {run_dir} with its own config.yaml; not applied: seeds=5" in \
+        capsys.readouterr().err
     with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
         rows = list(csv.DictReader(f))
     assert sorted({int(r["step"]) for r in rows}) == [100, 200, 300, 400, 500]
+    assert sorted({r["seed"] for r in rows}) == ["0", "1"]
     # The report's cell, recomputed here from the CSV: steps 400 and 500.
     finals = [np.mean([float(r["r_base"]) for r in rows
                        if r["seed"] == s and int(r["step"]) > 300]) for s in ("0", "1")]
