@@ -204,12 +204,16 @@ def smooth(y: np.ndarray, window: int) -> np.ndarray:
     return savgol_filter(y, w, 2) if w >= 5 else np.asarray(y, np.float64)
 
 
-def collect(exp: Experiment, root: str) -> dict:
-    """(env, job, w_target) -> {"final": {metric: [per seed]}, "curves": ...}."""
-    groups = {}
+def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
+    """(env, job, w_target) -> {"final": {metric: [per seed]}, "curves": ...},
+    and the run directories with no metrics yet."""
+    groups, missing = {}, []
     for env in exp.envs:
         for job in exp.jobs:
             run_dir = exp.run_dir(root, env, job)
+            if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
+                missing.append(run_dir)
+                continue
             for one in read_runs(run_dir, exp.metrics).values():
                 g = groups.setdefault((env, job, one["w_target"]),
                                       {"final": defaultdict(list), "curves": defaultdict(list),
@@ -217,7 +221,7 @@ def collect(exp: Experiment, root: str) -> dict:
                 for m in exp.metrics:
                     g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
                     g["curves"][m].append(one[m])
-    return groups
+    return groups, missing
 
 
 def table(exp: Experiment, groups: dict, metric: str) -> str:
@@ -291,7 +295,10 @@ def plot(exp: Experiment, groups: dict, metric: str, path: str) -> bool:
 def report(exp: Experiment, root: str) -> str:
     """Writes ``report.md`` and ``<metric>.png`` next to the runs; returns the
     report's path."""
-    groups = collect(exp, root)
+    groups, missing = collect(exp, root)
+    if not groups:
+        raise ReproduceError(f"no run of {exp.name} under {root} has metrics yet "
+                             f"(python -m experiments.reproduce run {exp.name})")
     out_dir = os.path.join(root, exp.name)
     totals = sorted({g["total"] for g in groups.values()})
     seeds = sorted({len(g["final"][exp.metrics[0]]) for g in groups.values()})
@@ -299,6 +306,9 @@ def report(exp: Experiment, root: str) -> str:
              f"Training steps per run: {', '.join(map(str, totals))}; seeds per cell: "
              f"{', '.join(map(str, seeds))}. Each cell: per run, the mean over its last "
              f"{exp.last_steps:,} training steps; then mean ± std (ddof 1) over seeds.", ""]
+    if missing:
+        lines += [f"Not run yet ({len(missing)}, left out): "
+                  + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
     for m in exp.metrics:
         png = f"{m.replace('=', '')}.png"
         lines += [f"## {m}", ""]

@@ -101,7 +101,8 @@ def test_report_means_the_last_steps_then_seeds(tmp_path):
              "r_base": 10 * s + c + offset, "r_aux": -c, "success_rate": ""}
             for c in range(1, 7) for s in range(2)])
     path = reproduce.report(exp, str(tmp_path))
-    groups = reproduce.collect(exp, str(tmp_path))
+    groups, missing = reproduce.collect(exp, str(tmp_path))
+    assert missing == []
     assert groups[("walker-run", "A", 0.5)]["final"]["r_base"] == [5.5, 15.5]
     # r_w at w = 0.5: (r_base + r_aux) / 2 = 5 s (+ offset / 2), whatever the chunk.
     assert groups[("walker-run", "B one", 0.5)]["final"]["r_w=0.5"] == [50.0, 55.0]
@@ -158,3 +159,15 @@ def test_a_misspelt_key_in_a_config_fails_in_one_line(tmp_path, monkeypatch, cap
     err = capsys.readouterr().err.strip()
     assert "fig_typo.yaml: unknown key 'reset_bufer'; allowed keys: " in err
     assert "\n" not in err
+
+
+def test_a_partial_experiment_reports_what_has_run_and_names_the_rest(tmp_path):
+    exp = reproduce.Experiment(name="part", title="Part", envs=("walker-run", "cheetah-run"),
+                               jobs={"A": ()}, metrics=("r_base",), last_steps=1000)
+    with pytest.raises(reproduce.ReproduceError, match="no run of part under .* has metrics"):
+        reproduce.report(exp, str(tmp_path))
+    _write_run(exp.run_dir(str(tmp_path), "walker-run", "A"), [
+        {"chunk": 1, "step": 1000, "run": 0, "seed": 0, "w_target": 0.5, "r_base": 2.0}])
+    text = open(reproduce.report(exp, str(tmp_path))).read()
+    assert "Not run yet (1, left out): cheetah-run/A." in text
+    assert "| walker-run | 2.000 ± 0.000 |" in text
