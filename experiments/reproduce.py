@@ -196,12 +196,12 @@ def mean_std(values) -> tuple[float, float, int]:
 
 
 def smooth(y: np.ndarray, window: int) -> np.ndarray:
-    """Savitzky-Golay, polyorder 2 (the paper's figures), over ``window``
-    points or the whole curve where it is shorter; under 5 points it stays raw."""
+    """Savitzky-Golay over ``window`` points, polyorder 2 (the paper's figures).
+    A curve shorter than the window stays raw: fitted whole, it would be one
+    parabola."""
     from scipy.signal import savgol_filter
 
-    w = min(window, len(y))
-    return savgol_filter(y, w, 2) if w >= 5 else np.asarray(y, np.float64)
+    return savgol_filter(y, window, 2) if len(y) >= window >= 3 else np.asarray(y, np.float64)
 
 
 def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
@@ -306,6 +306,9 @@ def report(exp: Experiment, root: str) -> str:
              f"Training steps per run: {', '.join(map(str, totals))}; seeds per cell: "
              f"{', '.join(map(str, seeds))}. Each cell: per run, the mean over its last "
              f"{exp.last_steps:,} training steps; then mean ± std (ddof 1) over seeds.", ""]
+    if totals[0] <= exp.last_steps:
+        lines += [f"**Shortened**: runs of {totals[0]:,} steps or fewer are averaged over "
+                  f"the whole run, not over the paper's last {exp.last_steps:,} steps.", ""]
     if missing:
         lines += [f"Not run yet ({len(missing)}, left out): "
                   + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
@@ -315,7 +318,7 @@ def report(exp: Experiment, root: str) -> str:
         if plot(exp, groups, m, os.path.join(out_dir, png)):
             lines += [table(exp, groups, m), "",
                       f"![{m}]({png}) (mean over seeds, Savitzky-Golay smoothed over "
-                      f"{exp.smooth} chunks or the whole curve if shorter, polyorder 2; "
+                      f"{exp.smooth} chunks, polyorder 2, where a curve is that long; "
                       f"± std shaded)", ""]
         else:
             lines += ["No run logs it.", ""]

@@ -74,8 +74,8 @@ def test_an_unknown_experiment_fails_in_one_line(capsys):
 def test_smoothing_is_scipys_savitzky_golay_with_the_papers_window():
     y = np.random.default_rng(0).normal(size=500).cumsum()
     np.testing.assert_array_equal(reproduce.smooth(y, 200), savgol_filter(y, 200, 2))
-    np.testing.assert_array_equal(reproduce.smooth(y[:150], 200), savgol_filter(y[:150], 150, 2))
-    np.testing.assert_array_equal(reproduce.smooth(y[:4], 200), y[:4])
+    np.testing.assert_array_equal(reproduce.smooth(y, 100), savgol_filter(y, 100, 2))
+    np.testing.assert_array_equal(reproduce.smooth(y[:150], 200), y[:150])  # too short
 
 
 def _write_run(run_dir, rows):
@@ -94,7 +94,7 @@ def test_report_means_the_last_steps_then_seeds(tmp_path):
     exp = reproduce.Experiment(
         name="synthetic", title="Synthetic", envs=("walker-run",),
         jobs={"A": (), "B one": ()}, metrics=("r_base", "r_w=0.5", "success_rate"),
-        smooth=3, last_steps=2000)
+        smooth=5, last_steps=2000)
     for job, offset in (("A", 0.0), ("B one", 100.0)):
         _write_run(exp.run_dir(str(tmp_path), "walker-run", job), [
             {"chunk": c, "step": 1000 * c, "run": s, "seed": s, "w_target": 0.5,
@@ -107,6 +107,7 @@ def test_report_means_the_last_steps_then_seeds(tmp_path):
     # r_w at w = 0.5: (r_base + r_aux) / 2 = 5 s (+ offset / 2), whatever the chunk.
     assert groups[("walker-run", "B one", 0.5)]["final"]["r_w=0.5"] == [50.0, 55.0]
     text = open(path).read()
+    assert "Shortened" not in text
     std = np.std([5.5, 15.5], ddof=1)  # 7.071
     assert f"| walker-run | 10.500 ± {std:.3f} | 110.500 ± {std:.3f} |" in text
     assert "| walker-run | 2.500 ± 3.536 | 52.500 ± 3.536 |" in text
@@ -163,11 +164,12 @@ def test_a_misspelt_key_in_a_config_fails_in_one_line(tmp_path, monkeypatch, cap
 
 def test_a_partial_experiment_reports_what_has_run_and_names_the_rest(tmp_path):
     exp = reproduce.Experiment(name="part", title="Part", envs=("walker-run", "cheetah-run"),
-                               jobs={"A": ()}, metrics=("r_base",), last_steps=1000)
+                               jobs={"A": ()}, metrics=("r_base",), last_steps=5000)
     with pytest.raises(reproduce.ReproduceError, match="no run of part under .* has metrics"):
         reproduce.report(exp, str(tmp_path))
     _write_run(exp.run_dir(str(tmp_path), "walker-run", "A"), [
         {"chunk": 1, "step": 1000, "run": 0, "seed": 0, "w_target": 0.5, "r_base": 2.0}])
     text = open(reproduce.report(exp, str(tmp_path))).read()
     assert "Not run yet (1, left out): cheetah-run/A." in text
+    assert "**Shortened**: runs of 1,000 steps or fewer are averaged over the whole run" in text
     assert "| walker-run | 2.000 ± 0.000 |" in text
