@@ -13,9 +13,9 @@ program (its seeds and ``w_target`` values vmapped inside), in
 interrupted one resumed, so ``run`` may simply be started again.
 
 ``report`` reads those run directories and writes ``report.md`` (per run the
-mean of each metric over its last 50k training steps, then mean +- std over
+mean of each metric over its last 50k training steps, then mean ± std over
 seeds, as the paper's tables) and one PNG of curves per metric (the mean over
-seeds, Savitzky-Golay smoothed as the paper's figures, +- std shaded).
+seeds, Savitzky-Golay smoothed as the paper's figures, ± std shaded).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from rcjax.config import ConfigError, check_keys
 
 PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper")
 # The average reward at a fixed weight, from the logged terms:
-# r_w = (1 - w) r_base + w r_aux (paper eq. 1; fig. ms_weights uses w = 0.5).
+# r_w = (1 - w) r_base + w r_aux (the paper's eq. reward_cr; fig. ms_weights uses w = 0.5).
 _FIXED_W = re.compile(r"^r_w=([0-9.]+)$")
 
 
