@@ -21,7 +21,6 @@ seeds, Savitzky-Golay smoothed as the paper's figures, ± std shaded).
 from __future__ import annotations
 
 import argparse
-import csv
 import glob
 import os
 import re
@@ -33,8 +32,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from experiments.summarize import rows_per_run
 from rcjax.config import ConfigError, check_keys
+from rcjax.logger import read_history
 
 PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper")
 # The average reward at a fixed weight, from the logged terms:
@@ -105,11 +104,9 @@ def load(name: str) -> Experiment:
 # ------------------------------------------------------------------ running
 
 def _last_step(run_dir: str) -> int:
-    path = os.path.join(run_dir, "metrics.csv")
-    if not os.path.exists(path):
+    if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
         return 0
-    with open(path, newline="") as f:
-        return max((int(r["step"]) for r in csv.DictReader(f)), default=0)
+    return int(np.max(read_history(run_dir, 1).get("step", 0)))
 
 
 def _total_steps(run_dir: str) -> int:
@@ -154,31 +151,37 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False) -> int:
 
 # ---------------------------------------------------------------- reporting
 
+def _history(run_dir: str) -> dict[str, np.ndarray]:
+    """``rcjax.logger.read_history`` without knowing the run count first: the
+    CSV is chunk-major, so the ``run`` column gives it."""
+    flat = read_history(run_dir, 1)
+    if "run" not in flat:
+        raise ReproduceError(f"{run_dir}/metrics.csv has no rows yet")
+    n = int(flat["run"].max()) + 1
+    return {k: v.reshape(-1, n) for k, v in flat.items()}
+
+
 def read_runs(run_dir: str, metrics) -> dict[int, dict]:
     """run index -> {"seed", "w_target", "step": [chunks], metric: [chunks]}."""
-    path = os.path.join(run_dir, "metrics.csv")
-    if not os.path.exists(path):
+    if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
         raise ReproduceError(f"{run_dir} has no metrics.csv (run it first)")
-    out = {}
-    for run_index, rs in rows_per_run(path).items():
-        one = {"seed": int(rs[0]["seed"]), "w_target": float(rs[0]["w_target"]),
-               "step": np.asarray([int(r["step"]) for r in rs])}
-        for m in metrics:
-            one[m] = np.asarray([_metric(r, m) for r in rs])
-        out[run_index] = one
-    return out
+    h = _history(run_dir)
+    for m in metrics:
+        if not _FIXED_W.match(m) and m not in h:
+            raise ReproduceError(f"metric {m!r} is not in {run_dir}/metrics.csv; "
+                                 f"it has: {', '.join(h)} (or r_w=<weight>)")
 
+    def metric(name):
+        fixed = _FIXED_W.match(name)
+        if fixed:
+            w = float(fixed.group(1))
+            return (1.0 - w) * h["r_base"] + w * h["r_aux"]
+        return h[name]
 
-def _metric(row: dict, name: str) -> float:
-    fixed = _FIXED_W.match(name)
-    if fixed:
-        w = float(fixed.group(1))
-        return (1.0 - w) * float(row["r_base"]) + w * float(row["r_aux"])
-    if name not in row:
-        raise ReproduceError(f"metric {name!r} is not in metrics.csv; "
-                             f"it has: {', '.join(row)} (or r_w=<weight>)")
-    value = row[name]
-    return float(value) if value != "" else np.nan
+    values = {m: metric(m) for m in metrics}
+    return {i: {"seed": int(h["seed"][0, i]), "w_target": float(h["w_target"][0, i]),
+                "step": h["step"][:, i].astype(int), **{m: v[:, i] for m, v in values.items()}}
+            for i in range(h["run"].shape[1])}
 
 
 def final_value(step: np.ndarray, values: np.ndarray, last_steps: int) -> float:

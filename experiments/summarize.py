@@ -14,19 +14,14 @@ import csv
 from collections import defaultdict
 
 
-def rows_per_run(path: str) -> dict[int, list[dict]]:
-    """A metrics.csv's rows: run index -> its rows (strings), in step order."""
-    rows = defaultdict(list)
-    with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            rows[int(r["run"])].append(r)
-    return {run: sorted(rs, key=lambda r: int(r["step"])) for run, rs in sorted(rows.items())}
-
-
 def windows(path: str, window: int, key: str = "r_base") -> dict:
     """run -> (row of the last chunk, [mean of `key` per window])."""
+    per_run = defaultdict(list)
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            per_run[int(row["run"])].append(row)
     out = {}
-    for run, rows in rows_per_run(path).items():
+    for run, rows in sorted(per_run.items()):
         sums = defaultdict(list)
         for r in rows:
             sums[(int(r["step"]) - 1) // window].append(float(r[key]))
