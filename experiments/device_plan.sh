@@ -27,8 +27,8 @@
 # machine; 1,441 s of the 1,800 s budget went on the attempts). Session 15:
 # none (19 calls, 02:31-03:45 UTC: 15 found no machine, 3 refused; the one
 # machine that started ran on a new checkout without `.whl`, built after).
-# Session 16: none (13 calls, 05:08-06:49 UTC, on both kinds: 10 found no
-# machine, 3 refused; 1,381 s of the 1,800 s budget went on the attempts).
+# Session 16: none (14 calls, 05:08-07:04 UTC, on both kinds: 11 found no
+# machine, 3 refused; 1,471 s of the 1,800 s budget went on the attempts).
 # Owed, in this order (a call of ~300 s at most each, as a call the pool
 # takes back returns nothing: twice in session 5, twice in 7, twice in 10):
 #   collect-trace (new in session 10, ~250 s: the chunk's device ops and host
