@@ -34,6 +34,7 @@ import yaml
 
 from rcjax.config import ConfigError, check_keys
 from rcjax.logger import read_history
+from rcjax.train import RESUMABLE
 
 PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper")
 # The average reward at a fixed weight, from the logged terms:
@@ -114,9 +115,16 @@ def _total_steps(run_dir: str) -> int:
         return int(yaml.safe_load(f)["total_steps"])
 
 
+def _resumable(arg: str) -> bool:
+    """Whether a resumed ``rcjax.train`` takes this override (``rcjax.train.RESUMABLE``;
+    its config.yaml gives the rest)."""
+    return arg.split("=", 1)[0] in RESUMABLE - {"resume"}
+
+
 def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] | None]]:
     """(run_dir, rcjax.train arguments) per program; None where it has finished.
-    A started program is resumed (``extra`` may then only lengthen it)."""
+    A started program is resumed with those of ``extra`` a resume takes (it
+    may be lengthened)."""
     out = []
     for env in exp.envs:
         for job in exp.jobs:
@@ -124,8 +132,9 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
             if not os.path.exists(os.path.join(run_dir, "config.yaml")):
                 out.append((run_dir, [*exp.overrides(env, job, extra), f"run_dir={run_dir}"]))
                 continue
-            resume = [f"resume={run_dir}", *(a for a in extra if a.startswith("total_steps="))]
-            total = next((int(a.split("=", 1)[1]) for a in resume[1:]), _total_steps(run_dir))
+            resume = [f"resume={run_dir}", *filter(_resumable, extra)]
+            total = next((int(a.split("=", 1)[1]) for a in resume if a.startswith("total_steps=")),
+                         _total_steps(run_dir))
             out.append((run_dir, None if _last_step(run_dir) >= total else resume))
     return out
 
@@ -133,7 +142,7 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
 def run(exp: Experiment, root: str, extra=(), dry_run: bool = False) -> int:
     """Trains every unfinished program in turn; returns how many failed."""
     failed = 0
-    kept = [a for a in extra if not a.startswith("total_steps=")]
+    kept = [a for a in extra if not _resumable(a)]
     for run_dir, args in commands(exp, root, extra):
         if args is None:
             print(f"done already: {run_dir}", flush=True)
