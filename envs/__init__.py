@@ -8,12 +8,18 @@ that, say, the probe environments load without MuJoCo.
 from __future__ import annotations
 
 import importlib
+import os
 
 from envs.core import Env, EnvState
 
+# The tasks are state-only and render nothing through dm_control; without a
+# display its default (GLFW) only warns that DISPLAY is missing. A user's own
+# MUJOCO_GL wins.
+os.environ.setdefault("MUJOCO_GL", "disable")
+
 __all__ = ["Env", "EnvState", "make", "names", "family"]
 
-# name -> (module, factory attribute). Filled in as the ports land.
+# name -> (module, factory attribute).
 _REGISTRY: dict[str, tuple[str, str]] = {
     "pendulum-swingup": ("envs.dmc.pendulum", "SwingUp"),
     "walker-run": ("envs.dmc.walker", "Run"),
@@ -55,10 +61,21 @@ def family(name: str) -> str:
 
 
 def make(name: str, **overrides) -> Env:
-    """Builds the environment ``name``; unknown names fail with the allowed ones."""
+    """Builds the environment ``name``; unknown names fail with the allowed ones.
+
+    DM Control tasks take ``physics="fast" | "faithful"`` (MJX, ``envs/dmc/base.py``)
+    or ``physics="mujoco"`` (MuJoCo C on host threads, ``envs/dmc/native.py``,
+    with ``threads=``).
+    """
     if name not in _REGISTRY:
         raise ValueError(
             f"env={name!r} is not known; allowed: {', '.join(names(include_probes=True))}"
         )
     module, attr = _REGISTRY[name]
-    return getattr(importlib.import_module(module), attr)(**overrides)
+    factory = getattr(importlib.import_module(module), attr)
+    if family(name) == "dmc" and overrides.get("physics") == "mujoco":
+        from envs.dmc.native import NativeEnv  # MuJoCo C on host threads
+
+        overrides.pop("physics")
+        return NativeEnv(factory, **overrides)
+    return factory(**overrides)

@@ -57,7 +57,7 @@ CHOICES = {
     "curriculum": ("rc", "none"),
     "switch": ("fixed", "actor_fit", "base_reward", "convergence"),
     "anneal": ("step", "linear", "cosine"),
-    "physics": ("faithful", "fast"),  # envs.dmc.base.PHYSICS
+    "physics": ("faithful", "fast", "mujoco"),  # envs.dmc.base.PHYSICS, envs.dmc.native
     "matmul_dtype": tuple(MATMUL_DTYPES),
     "reward_formulation": ("outcome_outside", "outcome_in_base"),  # envs.mobile_robot.rewards
 }
@@ -82,7 +82,8 @@ STATIC_KEYS = [
     "replay_ratio", "prefill_steps", "reset_pool", "reset_every", "reset_buffer",
     "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
-    "chunks_per_call", "tensorboard", "progress", "devices", "compile_cache", *ENV_OPTIONS,
+    "chunks_per_call", "tensorboard", "progress", "devices", "compile_cache", "physics_threads",
+    *ENV_OPTIONS,
 ]
 KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
 
@@ -167,6 +168,15 @@ def resolve(flat: dict) -> Experiment:
         elif value != _YAML_DEFAULTS[key]:
             raise ConfigError(f"{key}={value!r} applies to the {FAMILY_NAMES[family]} only "
                               f"(env={env_name!r} does not take it)")
+    threads = s["physics_threads"]
+    if threads is not None:
+        threads = _int("physics_threads", threads, 1)
+        if env_kwargs.get("physics") != "mujoco":
+            raise ConfigError(f"physics_threads={threads} applies to physics=mujoco only "
+                              f"(env={env_name!r} runs physics="
+                              f"{env_kwargs.get('physics', 'none')})")
+    if env_kwargs.get("physics") == "mujoco":
+        env_kwargs["threads"] = threads
     for key in LEAVES:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")

@@ -32,7 +32,7 @@ from rcjax.trainer import Runner
 
 # Keys a resumed run may change; everything else comes from its config.yaml.
 RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_every",
-             "compile_cache"}
+             "compile_cache", "physics_threads"}
 # Keys added after runs were already written, with the behaviour those runs had
 # (a run dir without the key resumes as it was trained); other new keys take
 # today's default.
@@ -215,6 +215,9 @@ def _main(cfg) -> None:
         # neither fill the disk nor race when jobs share the directory.
         jax.config.update("jax_compilation_cache_max_size", COMPILE_CACHE_BYTES)
     devices = local_devices(settings["devices"])
+    if len(devices) > 1 and exp.env_kwargs.get("physics") == "mujoco":
+        raise ConfigError(f"devices={len(devices)} is not supported with physics=mujoco (its "
+                          "host threads serve one device); use devices=1, or physics=fast")
     if exp.num_runs % len(devices):
         raise ConfigError(f"devices={len(devices)} must divide the {exp.num_runs} runs")
     run_dir = exp.settings["run_dir"]

@@ -253,7 +253,8 @@ class DMCEnv:
         self.name = f"{self.domain}-{self.task.replace('_', '-')}"  # turn_easy: turn-easy
         if physics not in PHYSICS:
             raise ValueError(f"physics={physics!r} is not allowed; choose one of: "
-                             f"{', '.join(PHYSICS)}")
+                             f"{', '.join(PHYSICS)}, mujoco (envs.make builds that one: "
+                             f"envs/dmc/native.py)")
         self.physics = physics
         self.line_search = line_search_loop.check(
             LINE_SEARCH[physics] if line_search is None else line_search)
@@ -347,7 +348,8 @@ class DMCEnv:
         """Per-episode task parameters of a dm_control ``Physics`` (default: none).
 
         Read from where dm_control's ``initialize_episode`` writes them (the
-        model), as jnp float32 arrays with the keys of ``initialize_episode``.
+        model), as NumPy float32 arrays with the keys of ``initialize_episode`` (it
+        also runs on the host threads of ``physics="mujoco"``, where JAX is not called).
         """
         return {}
 

@@ -138,7 +138,7 @@ class Turn(Finger):
 
     def task_params_from_physics(self, physics):
         target = np.asarray(physics.named.model.site_pos["target", ["x", "z"]])
-        return {"target": jnp.asarray(target, jnp.float32)}
+        return {"target": target.astype(np.float32)}
 
     def task_params_to_physics(self, physics, task):
         physics.named.model.site_pos["target", ["x", "z"]] = np.asarray(task["target"])

@@ -116,7 +116,7 @@ class Swim(Fish):
 
     def task_params_from_physics(self, physics):
         target = np.asarray(physics.named.model.geom_pos["target"])
-        return {"target": jnp.asarray(target, jnp.float32)}
+        return {"target": target.astype(np.float32)}
 
     def task_params_to_physics(self, physics, task):
         physics.named.model.geom_pos["target"] = np.asarray(task["target"])

@@ -2,12 +2,9 @@
 
 ``HostPool`` keeps one worker process per vmapped run (ManiSkill's CPU backend
 holds one env per process); slot ``i`` of the pool is row ``i`` of the runs
-axis. ``batched_callback`` turns a host function over the whole ``[N, ...]``
-batch into something JAX can call from inside ``jit``, ``lax.scan`` and one
-``vmap``: a ``custom_vmap`` whose batching rule issues a single *ordered*
-``io_callback`` for all ``N`` rows (JAX refuses to vmap an ordered callback,
-and one call per step for all runs is what lets the workers step in parallel).
-Unbatched, the same callback sees a batch of one.
+axis. Its two host functions take the whole ``[N, ...]`` batch and are called
+through ``envs.host.ordered_rows`` (one ordered callback per step for all
+runs, which is what lets the workers step in parallel).
 
 Every episode has a *token*: a number the pool hands out when it resets a slot.
 A state whose token is not the slot's current one (a pending reset, or a state
@@ -29,11 +26,9 @@ import tempfile
 import time
 from multiprocessing.connection import Connection
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-from jax import custom_batching
-from jax.experimental import io_callback
+
+from envs.host import HostEnvError
 
 try:  # the CLI prints a ConfigError as one line (rcjax/train.py)
     from rcjax.config import ConfigError as _SetupError
@@ -42,10 +37,6 @@ except ImportError:  # envs used without the trainer
 
 WORKER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worker.py")
 REPLY_TIMEOUT_S = float(os.environ.get("RCJAX_MANISKILL_TIMEOUT", "300"))
-
-
-class HostEnvError(RuntimeError):
-    """A host env failed (a dead worker, a wrong action shape, an env error)."""
 
 
 class ManiSkillMissing(_SetupError):
@@ -268,41 +259,3 @@ def pool_for(task: str, sizes: tuple[int, int, int], kwargs: dict) -> HostPool:
 def close_all() -> None:
     for pool in _POOLS.values():
         pool.close()
-
-
-def _reporting(fn):
-    """Host functions print their error as one line before JAX wraps it in its own."""
-
-    def wrapped(*args):
-        try:
-            return fn(*[np.asarray(a) for a in args])
-        except HostEnvError as e:
-            print(f"rcjax: error: {e} (the run's last checkpoint is unaffected; continue "
-                  f"with resume=RUN_DIR)", file=sys.stderr, flush=True)
-            raise
-
-    return wrapped
-
-
-def batched_callback(host_fn, out_shapes, *args):
-    """``host_fn`` over the whole runs batch, callable from jitted, vmapped code.
-
-    ``out_shapes(n)`` gives the result's ``ShapeDtypeStruct`` pytree for ``n``
-    rows. Unbatched, ``host_fn`` sees ``n = 1``; under one ``vmap`` of size
-    ``N`` it sees all ``N`` rows at once, in one ordered callback.
-    """
-    host = _reporting(host_fn)
-
-    @custom_batching.custom_vmap
-    def call(*xs):
-        out = io_callback(host, out_shapes(1), *[x[None] for x in xs], ordered=True)
-        return jax.tree.map(lambda o: o[0], out)
-
-    @call.def_vmap
-    def call_batched(axis_size, in_batched, *xs):
-        xs = [x if b else jnp.broadcast_to(x, (axis_size, *x.shape))
-              for x, b in zip(xs, in_batched)]
-        out = io_callback(host, out_shapes(axis_size), *xs, ordered=True)
-        return out, jax.tree.map(lambda _: True, out)
-
-    return call(*args)

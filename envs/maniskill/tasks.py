@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from envs import host
 from envs.core import EnvState, initial_state, next_state
 from envs.maniskill import bridge
 
@@ -122,7 +123,7 @@ class ManiSkillEnv:
         not in that episode) becomes the reset state of the host env that the
         next ``step`` steps; any other is returned as it is."""
         d = state.data
-        was_reset, obs, qvel, token = bridge.batched_callback(
+        was_reset, obs, qvel, token = host.ordered_rows(
             self.pool.prepare, self._prepare_shapes, d.pending, d.token, d.seed)
 
         zero = jnp.zeros((), jnp.float32)
@@ -140,7 +141,7 @@ class ManiSkillEnv:
                              f"({self.action_size},) (one env; vmap for several)")
         action = action.astype(jnp.float32)
         d = state.data
-        obs, r_base, success, terminated, qvel = bridge.batched_callback(
+        obs, r_base, success, terminated, qvel = host.ordered_rows(
             self.pool.step, self._step_shapes, d.token, action)
         r_aux = sum(aux_terms(action, d.prev_action, qvel, d.prev_qvel).values())
         info = {"success": success,
