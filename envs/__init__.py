@@ -64,8 +64,8 @@ def make(name: str, **overrides) -> Env:
     """Builds the environment ``name``; unknown names fail with the allowed ones.
 
     DM Control tasks take ``physics="fast" | "faithful"`` (MJX, ``envs/dmc/base.py``)
-    or ``physics="mujoco"`` (MuJoCo C on host threads, ``envs/dmc/native.py``,
-    with ``threads=``).
+    or ``physics="mujoco"`` (MuJoCo C on the host, ``envs/dmc/native.py``, with
+    ``workers=``).
     """
     if name not in _REGISTRY:
         raise ValueError(
@@ -74,7 +74,7 @@ def make(name: str, **overrides) -> Env:
     module, attr = _REGISTRY[name]
     factory = getattr(importlib.import_module(module), attr)
     if family(name) == "dmc" and overrides.get("physics") == "mujoco":
-        from envs.dmc.native import NativeEnv  # MuJoCo C on host threads
+        from envs.dmc.native import NativeEnv  # MuJoCo C on the host
 
         overrides.pop("physics")
         return NativeEnv(factory, **overrides)

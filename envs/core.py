@@ -10,7 +10,8 @@ pure, jittable, vmappable functions::
 Actions live in ``[-1, 1]^action_size``. ``step`` sets ``truncated`` when the
 episode's step counter reaches ``episode_length`` (a time limit, which the
 learner bootstraps through) and ``terminated`` for true terminal states.
-Auto-reset is the trainer's job (``rcjax.rollout``), not the environment's.
+Auto-reset is the trainer's job (``rcjax/trainer.py``, ``_collect``), not
+the environment's.
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@ one gradient step), at the paper's protocol: one env per run, batch 128,
 replay ratio 1, 2 x 256 MLPs, 1000-step chunks.
 
     python -m experiments.bench_agent_steps --env walker-run --runs 1 8 32
+    python -m experiments.bench_agent_steps --physics mujoco fast   # both, same process
 
 Compile time is reported apart from the steady state (the timed chunks run
 after one warm-up call). ``device_peak_gib`` is the process's peak so far
@@ -110,8 +111,8 @@ def main() -> None:
     p.add_argument("--chunks", type=int, default=3, help="timed calls after the warm-up")
     p.add_argument("--chunks-per-call", type=int, default=1)
     p.add_argument("--buffer-capacity", type=int, default=1_000_000)
-    p.add_argument("--physics", default=None,
-                   help="DM Control solver: fast | faithful (default: the trainer's)")
+    p.add_argument("--physics", nargs="+", default=[None],
+                   help="DM Control physics: mujoco | fast | faithful (default: the trainer's)")
     p.add_argument("--matmul-dtype", nargs="+", default=["float32"],
                    help="the networks' compute dtype(s): float32 | bfloat16")
     p.add_argument("--out", default=None)
@@ -120,14 +121,16 @@ def main() -> None:
     results = []
     for env_name in args.env:
         for n in args.runs:
-            for dtype in args.matmul_dtype:
-                r = measure(env_name, n, args.algo, args.chunks, args.buffer_capacity,
-                            args.chunks_per_call, args.physics, dtype)
-                r["device"] = getattr(device, "device_kind", device.platform)
-                r["jax"] = jax.__version__
-                report.record(results, r, args.out)
+            for physics in args.physics:
+                for dtype in args.matmul_dtype:
+                    r = measure(env_name, n, args.algo, args.chunks, args.buffer_capacity,
+                                args.chunks_per_call, physics, dtype)
+                    r["device"] = getattr(device, "device_kind", device.platform)
+                    r["jax"] = jax.__version__
+                    report.record(results, r, args.out)
     print("\n" + report.table(results, [
-        ("env", -18, "env", ""), ("algo", -5, "algo", ""), ("N", 4, "runs", "d"),
+        ("env", -18, "env", ""), ("physics", -8, "physics", ""), ("algo", -5, "algo", ""),
+        ("N", 4, "runs", "d"),
         ("batch", 6, "batch_size", "d"), ("dtype", -9, "matmul_dtype", ""),
         ("compile s", 10, "compile_s", ".1f"), ("agent-steps/s", 15, "agent_steps_per_s", ".0f"),
         ("per run", 10, "agent_steps_per_s_per_run", ".0f"),

@@ -1,7 +1,7 @@
 """Env steps/s of each environment at several batch sizes (random actions).
 
     python -m experiments.bench_envs --env walker-run pendulum-swingup --batch 1 32 256 4096
-    python -m experiments.bench_envs --physics faithful fast      # both solver settings
+    python -m experiments.bench_envs --physics mujoco fast        # MuJoCo C against MJX
     python -m experiments.bench_envs --env walker-run --line-search scan early_exit
 
 The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. The
@@ -35,8 +35,9 @@ def lower(name: str, batch: int, steps: int, physics: str | None = None,
     input state, the seconds its tracing took and the env.
 
     ``physics`` (DM Control tasks only): ``faithful`` or ``fast``
-    (``envs.dmc.base.PHYSICS``); ``line_search``: ``scan`` or ``early_exit``
-    (``envs.dmc.line_search``); ``None`` is the env's default.
+    (``envs.dmc.base.PHYSICS``), or ``mujoco`` (``envs.dmc.native``);
+    ``line_search``: ``scan`` or ``early_exit`` (``envs.dmc.line_search``);
+    ``None`` is the env's default.
     ``action_fn(obs, key, action_size)`` maps the batch's observations to its
     actions (default: uniform random, as the prefill's). ``env``: one already
     made (its own options stand; ``physics`` and ``line_search`` must be None)."""
@@ -99,8 +100,8 @@ def main() -> None:
     p.add_argument("--batch", type=int, nargs="+", default=[1, 32, 256, 4096])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--compile-threads", type=int, default=8)
-    p.add_argument("--physics", nargs="+", default=None, choices=list(PHYSICS),
-                   help="solver settings of the DM Control tasks (default: the env's own)")
+    p.add_argument("--physics", nargs="+", default=None, choices=[*PHYSICS, "mujoco"],
+                   help="physics of the DM Control tasks (default: the env's own)")
     p.add_argument("--line-search", nargs="+", default=None, choices=list(LOOPS),
                    help="the DM Control line search's loop (default: the physics setting's)")
     p.add_argument("--out", default=None)
@@ -110,9 +111,12 @@ def main() -> None:
     def dmc_only(values, name):
         return values if values and envs.family(name) == "dmc" else [None]
 
+    def line_searches(name, physics):  # MuJoCo C has its own
+        return [None] if physics == "mujoco" else dmc_only(args.line_search, name)
+
     # Batch-major, so a run cut by a time limit has every env at the small batches.
     cases = [(name, b, ph, ls) for b in args.batch for name in args.env
-             for ph in dmc_only(args.physics, name) for ls in dmc_only(args.line_search, name)]
+             for ph in dmc_only(args.physics, name) for ls in line_searches(name, ph)]
     results = []
     # In waves of --compile-threads programs: compile a wave in parallel, then time
     # each of its programs alone, so no compile overlaps a timing and a cut run

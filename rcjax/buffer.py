@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from rcjax import curriculum
 from rcjax.types import Batch
 
 
@@ -199,14 +200,6 @@ def clear(buffer: BufferState) -> BufferState:
     return buffer.replace(position=zero, size=zero)
 
 
-def curriculum_reward(r_base, r_aux, r_outcome, w):
-    """``r_w = r_outcome + (1 - w) r_base + w r_aux`` (paper eq. for ``r_w``).
-
-    ``r_outcome`` is MobileRobot's goal reward, kept outside the curriculum.
-    """
-    return r_outcome + (1.0 - w) * r_base + w * r_aux
-
-
 def gather(buffer: BufferState, index: jax.Array, w: jax.Array) -> Batch:
     """The rows at ring ``index`` (any shape) with ``r_w`` at weight ``w``: O(index.size)."""
     rows = jax.tree.map(lambda x: x[index], buffer.data)
@@ -216,7 +209,7 @@ def gather(buffer: BufferState, index: jax.Array, w: jax.Array) -> Batch:
     return Batch(
         obs=buffer.obs[index],
         action=rows.action,
-        reward=curriculum_reward(rows.r_base, rows.r_aux, rows.r_outcome, w),
+        reward=curriculum.reward(rows.r_base, rows.r_aux, rows.r_outcome, w),
         next_obs=buffer.obs[next_row],
         terminated=rows.terminated.astype(jnp.float32),
     )

@@ -82,7 +82,7 @@ STATIC_KEYS = [
     "replay_ratio", "prefill_steps", "reset_pool", "reset_every", "reset_buffer",
     "reset_networks",
     "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
-    "chunks_per_call", "tensorboard", "progress", "devices", "compile_cache", "physics_threads",
+    "chunks_per_call", "tensorboard", "progress", "devices", "compile_cache", "physics_workers",
     *ENV_OPTIONS,
 ]
 KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
@@ -168,15 +168,15 @@ def resolve(flat: dict) -> Experiment:
         elif value != _YAML_DEFAULTS[key]:
             raise ConfigError(f"{key}={value!r} applies to the {FAMILY_NAMES[family]} only "
                               f"(env={env_name!r} does not take it)")
-    threads = s["physics_threads"]
-    if threads is not None:
-        threads = _int("physics_threads", threads, 1)
+    workers = s["physics_workers"]
+    if workers is not None:
+        workers = _int("physics_workers", workers, 1)
         if env_kwargs.get("physics") != "mujoco":
-            raise ConfigError(f"physics_threads={threads} applies to physics=mujoco only "
+            raise ConfigError(f"physics_workers={workers} applies to physics=mujoco only "
                               f"(env={env_name!r} runs physics="
                               f"{env_kwargs.get('physics', 'none')})")
     if env_kwargs.get("physics") == "mujoco":
-        env_kwargs["threads"] = threads
+        env_kwargs["workers"] = workers
     for key in LEAVES:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")

@@ -37,6 +37,14 @@ def _at_least(key: str, value, low, kind=numbers.Integral) -> None:
         raise ValueError(f"{key}={value!r} is not allowed; choose {what} >= {low}")
 
 
+
+def reward(r_base, r_aux, r_outcome, w):
+    """``r_w = r_outcome + (1 - w) r_base + w r_aux`` (paper eq. for ``r_w``).
+
+    ``r_outcome`` is MobileRobot's goal reward, kept outside the curriculum.
+    """
+    return r_outcome + (1.0 - w) * r_base + w * r_aux
+
 @dataclass(frozen=True)
 class CurriculumConfig:
     """Static curriculum settings (hashable, usable as a jit static argument)."""

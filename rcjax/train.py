@@ -32,7 +32,7 @@ from rcjax.trainer import Runner
 
 # Keys a resumed run may change; everything else comes from its config.yaml.
 RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_every",
-             "compile_cache", "physics_threads"}
+             "compile_cache", "physics_workers"}
 # Keys added after runs were already written, with the behaviour those runs had
 # (a run dir without the key resumes as it was trained); other new keys take
 # today's default.

@@ -179,7 +179,7 @@ def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, rando
             "return_base": jnp.where(done, episode.r_base, 0.0),
             "return_w_target": jnp.where(
                 done,
-                episode.r_outcome + (1 - w_target) * episode.r_base + w_target * episode.r_aux,
+                curriculum.reward(episode.r_base, episode.r_aux, episode.r_outcome, w_target),
                 0.0,
             ),
             # NaN where the env defines no success (DM Control): not a 0 % rate.
@@ -229,7 +229,8 @@ def _chunk_metrics(hp, used: curriculum.CurriculumState, new: curriculum.Curricu
     def per_episode(x):
         return jnp.where(episodes > 0, x.sum() / jnp.maximum(episodes, 1.0), jnp.nan)
 
-    r_w_target = per_step["r_outcome"] + (1 - w_t) * per_step["r_base"] + w_t * per_step["r_aux"]
+    r_w_target = curriculum.reward(per_step["r_base"], per_step["r_aux"],
+                                   per_step["r_outcome"], w_t)
     return {
         "step": step,
         "w": used.w,

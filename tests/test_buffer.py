@@ -13,7 +13,7 @@ import pytest
 import envs
 from envs.core import initial_state, next_state
 from rcjax import buffer as rb
-from rcjax import sac, td3, trainer
+from rcjax import curriculum, sac, td3, trainer
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
 from rcjax.types import Batch
@@ -132,7 +132,7 @@ class NaiveBuffer:
     def gather(self, index, w) -> Batch:
         d = {k: jnp.asarray(v[np.asarray(index)]) for k, v in self.data.items()}
         return Batch(obs=d["obs"], action=d["action"],
-                     reward=rb.curriculum_reward(d["r_base"], d["r_aux"], d["r_outcome"], w),
+                     reward=curriculum.reward(d["r_base"], d["r_aux"], d["r_outcome"], w),
                      next_obs=d["next_obs"], terminated=d["terminated"])
 
 

@@ -141,10 +141,10 @@ def test_mobile_robot_trains_with_sac_and_td3_and_reports_success(tmp_path, curr
 
 
 def test_a_run_written_before_a_key_existed_resumes_as_it_was_trained(tmp_path):
-    # physics=fast became the default after runs with dm_control's solver
-    # (physics=faithful, then implicit) were written, and reset_every=10 for
-    # DM Control after runs that refilled their pool every chunk (its shape is
-    # in the checkpoint): those resume unchanged.
+    # Runs written before the physics key existed ran MJX with dm_control's
+    # solver (physics=faithful), and runs written before reset_every=10 for
+    # DM Control refilled their pool every chunk (its shape is in the
+    # checkpoint): those resume unchanged.
     from rcjax.config import resolve
     from rcjax.defaults import flat_defaults
     from rcjax.train import _resume_settings
@@ -153,7 +153,7 @@ def test_a_run_written_before_a_key_existed_resumes_as_it_was_trained(tmp_path):
     del saved["physics"], saved["reset_every"]
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(saved))
     settings = flat_defaults(resume=str(tmp_path))
-    assert (settings["physics"], settings["reset_every"]) == ("fast", None)
+    assert (settings["physics"], settings["reset_every"]) == ("mujoco", None)
     resumed = _resume_settings(settings, ["resume"])
     assert (resumed["physics"], resumed["reset_every"]) == ("faithful", 1)
     assert (resolve(resumed).train.reset_every, resolve(resumed).train.reset_pool) == (1, 2)

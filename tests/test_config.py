@@ -55,7 +55,10 @@ def test_seeds_and_lists_expand_into_vmapped_runs():
 
 
 def test_physics_reaches_the_dm_control_env_only():
-    assert resolve(flat_defaults(env="walker-run")).env_kwargs == {"physics": "fast"}
+    assert resolve(flat_defaults(env="walker-run")).env_kwargs == {"physics": "mujoco",
+                                                                   "workers": None}
+    assert resolve(flat_defaults(env="walker-run", physics="fast")).env_kwargs == {
+        "physics": "fast"}
     assert resolve(flat_defaults(env="walker-run", physics="faithful")).env_kwargs == {
         "physics": "faithful"}
     assert resolve(flat_defaults(env="mobile-robot")).env_kwargs == {
@@ -102,7 +105,8 @@ def test_the_config_is_not_mutated():
     (dict(total_steps=1500), "total_steps=1500 must be a multiple of chunk_steps=1000"),
     (dict(prefill_steps=500), "prefill_steps=500 must be a multiple of chunk_steps=1000"),
     (dict(bogus=1), "unknown key 'bogus'; allowed keys: "),
-    (dict(physics="quick"), "physics='quick' is not allowed; choose one of: faithful, fast"),
+    (dict(physics="quick"),
+     "physics='quick' is not allowed; choose one of: faithful, fast, mujoco"),
     (dict(matmul_dtype="float16"),
      "matmul_dtype='float16' is not allowed; choose one of: float32, bfloat16"),
     (dict(env="mobile-robot", physics="faithful"),

@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import functools
 import os
+import signal
 
 import chex
 import jax
@@ -31,6 +32,7 @@ from dm_control import suite  # noqa: E402
 
 import envs  # noqa: E402
 from envs.dmc.native import STATE_SPEC, from_words, reset_seed  # noqa: E402
+from envs.host import HostEnvError  # noqa: E402
 
 TASKS = [n for n in envs.names() if envs.family(n) == "dmc"]
 LEG = 150  # steps before and after the episode boundary
@@ -66,8 +68,8 @@ def _actions(rng, n: int, size: int) -> np.ndarray:
 
 
 @functools.cache
-def _compiled(name: str, threads: int | None = None):
-    env = envs.make(name, physics="mujoco", threads=threads)
+def _compiled(name: str, workers: int | None = None):
+    env = envs.make(name, physics="mujoco", workers=workers)
 
     def rollout(state, actions):
         def body(s, a):
@@ -150,16 +152,16 @@ def test_resets_are_dm_controls_for_fresh_seeds_and_keys_give_their_own():
 
 
 @pytest.mark.parametrize("name", ["walker-run", "reacher-hard"])
-def test_vmapped_equals_one_by_one_whatever_the_thread_count(name):
+def test_vmapped_equals_one_by_one_whatever_the_worker_count(name):
     keys = jax.random.split(jax.random.PRNGKey(2), 6)
     actions = jnp.asarray(_actions(np.random.default_rng(1), 12, envs.make(
-        name, physics="mujoco", threads=1).action_size))
+        name, physics="mujoco", workers=1).action_size))
     results = {}
-    for threads in (1, 3):
-        env, reset, rollout = _compiled(name, threads)
+    for workers in (1, 3):
+        env, reset, rollout = _compiled(name, workers)
         batched = jax.jit(jax.vmap(rollout, in_axes=(0, None)))
         final, trace = batched(jax.vmap(reset)(keys), actions)
-        results[threads] = (env.mujoco_state(final), np.asarray(trace[1]))
+        results[workers] = (env.mujoco_state(final), np.asarray(trace[1]))
     env, reset, rollout = _compiled(name, 1)
     for i, k in enumerate(keys):
         final, trace = rollout(reset(k), actions)
@@ -170,9 +172,9 @@ def test_vmapped_equals_one_by_one_whatever_the_thread_count(name):
 
 
 def test_bad_values_fail_with_one_line():
-    with pytest.raises(ValueError, match=r"physics_threads=0 must be an integer >= 1"):
-        envs.make("walker-run", physics="mujoco", threads=0)
-    env = envs.make("walker-run", physics="mujoco", threads=1)
+    with pytest.raises(ValueError, match=r"physics_workers=0 must be an integer >= 1"):
+        envs.make("walker-run", physics="mujoco", workers=0)
+    env = envs.make("walker-run", physics="mujoco", workers=1)
     state = env.reset(jax.random.PRNGKey(0))
     with pytest.raises(ValueError, match=r"action has shape \(5,\), expected \(6,\)"):
         env.step(state, jnp.zeros(5))
@@ -185,12 +187,12 @@ TINY = ["env=walker-run", "physics=mujoco", "seeds=2", "hidden=[16]", "batch_siz
         "compile_cache=null", "tensorboard=false"]
 
 
-def test_trains_and_resumes_exactly_whatever_the_thread_count(tmp_path):
-    whole = cli(*TINY, "total_steps=500", "physics_threads=1", f"run_dir={tmp_path / 'a'}")
+def test_trains_and_resumes_exactly_whatever_the_worker_count(tmp_path):
+    whole = cli(*TINY, "total_steps=500", "physics_workers=1", f"run_dir={tmp_path / 'a'}")
     assert whole.returncode == 0, whole.stderr
-    first = cli(*TINY, "total_steps=300", "physics_threads=2", f"run_dir={tmp_path / 'b'}")
+    first = cli(*TINY, "total_steps=300", "physics_workers=2", f"run_dir={tmp_path / 'b'}")
     assert first.returncode == 0, first.stderr
-    rest = cli(f"resume={tmp_path / 'b'}", "total_steps=500", "physics_threads=1")
+    rest = cli(f"resume={tmp_path / 'b'}", "total_steps=500", "physics_workers=1")
     assert rest.returncode == 0, rest.stderr
     a, b = (read_csv(tmp_path / d / "metrics.csv") for d in "ab")
     assert len(a) == 5 * 2 and [r["step"] for r in a] == [r["step"] for r in b]
@@ -202,8 +204,8 @@ def test_trains_and_resumes_exactly_whatever_the_thread_count(tmp_path):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["physics_threads=0"], "physics_threads=0 must be an integer >= 1"),
-    (["physics=fast", "physics_threads=2"], "physics_threads=2 applies to physics=mujoco only"),
+    (["physics_workers=0"], "physics_workers=0 must be an integer >= 1"),
+    (["physics=fast", "physics_workers=2"], "physics_workers=2 applies to physics=mujoco only"),
     (["devices=2"], "devices=2 is not supported with physics=mujoco"),
 ])
 def test_bad_settings_fail_with_one_line(tmp_path, args, message):
@@ -213,3 +215,15 @@ def test_bad_settings_fail_with_one_line(tmp_path, args, message):
     lines = [line for line in out.stderr.splitlines() if line.strip()]
     assert lines == [lines[0]] and message in lines[0], out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_a_dead_worker_is_one_clear_error():
+    env = envs.make("cheetah-run", physics="mujoco", workers=2)
+    sim = env.sim
+    sim._start(2)
+    victim = sim._procs[1].proc
+    os.kill(victim.pid, signal.SIGKILL)
+    victim.wait()
+    with pytest.raises(HostEnvError, match=r"physics=mujoco worker 1 \(cheetah-run, pid \d+\) "
+                                           r"died \(exit code -9\)"):
+        sim._call(sim._procs, [("step", (0, 0))] * 2)

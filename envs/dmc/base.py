@@ -18,8 +18,8 @@ A task is a small subclass of :class:`DMCEnv` that names its dm_control
 * ``get_reward(data) -> scalar``: the dm_control task reward ``r_base``, built
   from :func:`tolerance`.
 * Optionally ``edit_model`` (see below) and, for tasks with per-episode
-  parameters, ``task_params_from_physics``/``task_params_to_physics`` (read
-  and write them where dm_control keeps them, for comparisons).
+  parameters, ``task_param_sources``: where dm_control keeps them in the
+  model (read by ``physics="mujoco"`` and for comparisons).
 
 What the base class does, as ``dm_control.rl.control.Environment`` does:
 
@@ -76,6 +76,7 @@ from mujoco import mjx
 
 from envs import core
 from envs.dmc import line_search as line_search_loop
+from envs.dmc import native_host
 
 __all__ = ["DMCData", "DMCEnv", "LINE_SEARCH", "PHYSICS", "tolerance", "step1"]
 
@@ -246,6 +247,10 @@ class DMCEnv:
     # Per-episode task parameters (DMCData.task): name -> shape, as
     # initialize_episode returns them (float32).
     task_param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
+    # Where dm_control writes each of them in the model: name -> (kind,
+    # object, attribute, indices), e.g. ("site", "target", "pos", (0, 2)) for
+    # model.site("target").pos[[0, 2]] (native_host.read_task_params).
+    task_param_sources: ClassVar[dict[str, tuple]] = {}
 
     def __init__(self, physics: str = "faithful", line_search: str | None = None) -> None:
         """``line_search``: ``"scan"`` (MJX's own) or ``"early_exit"``; ``None``
@@ -345,17 +350,15 @@ class DMCEnv:
         raise NotImplementedError
 
     def task_params_from_physics(self, physics: Any) -> dict:
-        """Per-episode task parameters of a dm_control ``Physics`` (default: none).
-
-        Read from where dm_control's ``initialize_episode`` writes them (the
-        model), as NumPy float32 arrays with the keys of ``initialize_episode`` (it
-        also runs on the host threads of ``physics="mujoco"``, where JAX is not called).
-        """
-        return {}
+        """Per-episode task parameters of a dm_control ``Physics``: NumPy float32
+        arrays, read where dm_control's ``initialize_episode`` writes them
+        (:attr:`task_param_sources`)."""
+        return native_host.read_task_params(physics.model.ptr, self.task_param_sources)
 
     def task_params_to_physics(self, physics: Any, task: dict) -> None:
         """The inverse of :meth:`task_params_from_physics`: write ``task`` into a
-        dm_control ``Physics`` (used to compare with dm_control; default: none)."""
+        dm_control ``Physics`` (used to compare with dm_control)."""
+        native_host.write_task_params(physics.model.ptr, self.task_param_sources, task)
 
     # ------------------------------------------------------------- contract
 

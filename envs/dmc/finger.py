@@ -136,12 +136,7 @@ class Turn(Finger):
         )
         return self.random_joint_angles(k_joints, physics), {"target": target}
 
-    def task_params_from_physics(self, physics):
-        target = np.asarray(physics.named.model.site_pos["target", ["x", "z"]])
-        return {"target": target.astype(np.float32)}
-
-    def task_params_to_physics(self, physics, task):
-        physics.named.model.site_pos["target", ["x", "z"]] = np.asarray(task["target"])
+    task_param_sources = {"target": ("site", "target", "pos", (0, 2))}
 
     def target_position(self, data: DMCData) -> jax.Array:
         return data.task["target"] - self._spinner(data)

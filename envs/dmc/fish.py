@@ -114,12 +114,7 @@ class Swim(Fish):
         )
         return physics.replace(qpos=self.random_pose(k_pose, physics.qpos)), {"target": target}
 
-    def task_params_from_physics(self, physics):
-        target = np.asarray(physics.named.model.geom_pos["target"])
-        return {"target": target.astype(np.float32)}
-
-    def task_params_to_physics(self, physics, task):
-        physics.named.model.geom_pos["target"] = np.asarray(task["target"])
+    task_param_sources = {"target": ("geom", "target", "pos", (0, 1, 2))}
 
     def mouth_to_target(self, data: DMCData) -> jax.Array:
         d = data.physics

@@ -1,13 +1,11 @@
-"""``physics="mujoco"``: a DM Control task stepped by MuJoCo's C engine on host
-threads, from inside the compiled loop (SPEC section 4).
+"""``physics="mujoco"``: a DM Control task stepped by MuJoCo's C engine on the
+host, from inside the compiled loop (SPEC section 4).
 
 The task's model is dm_control's own (``suite.load``, so solver settings and
 every model edit of ``initialize_episode`` are dm_control's), and stepping is
-dm_control's legacy step: ``mj_step`` ``n_sub_steps`` times, then ``mj_step1``
-(``Physics.step``: ``mj_step2``, ``mj_step`` x (n - 1), ``mj_step1``, the same
-computations on the same state). Resets run dm_control's own
-``Environment.reset()`` with the task's ``RandomState`` seeded from the JAX
-key, so the reset for key ``k`` is bit for bit
+dm_control's legacy step (``native_host.step_rows``). Resets run dm_control's
+own ``Environment.reset()`` with the task's ``RandomState`` seeded from the
+JAX key, so the reset for key ``k`` is bit for bit
 ``suite.load(domain, task, task_kwargs={"random": seed(k)}).reset()``
 (:func:`reset_seed`).
 
@@ -19,10 +17,9 @@ rounded to float32 every step leaves dm_control's trajectory within a few
 hundred walker steps): checkpoints, exact resume, vmapped == sequential and
 seed independence hold as for any pure env. Each host call gets every row of
 a sweep at once (``envs.host.pure_rows``: one call per env step for all runs
-and, in a reset, all pool entries) and splits them over ``threads`` threads,
-each stepping its rows with its own ``MjData`` (``mj_step`` releases the GIL).
-A row's result depends only on that row, so the thread count never changes
-a result.
+and, in a reset, all pool entries) and splits them over up to ``workers``
+worker processes (:class:`HostSim`). A row's result depends only on that row,
+so the worker count never changes a result.
 
 Observation and reward are the MJX port's own code (``envs/dmc/<domain>.py``)
 on float32 copies of the fields it reads (``xpos``, ``xmat``, ``sensordata``,
@@ -30,7 +27,7 @@ on float32 copies of the fields it reads (``xpos``, ``xmat``, ``sensordata``,
 which the host returns after ``mj_step1``, as dm_control's observation reads
 them.
 
-Why threads around ``mj_step`` and not ``mujoco.rollout`` or EnvPool
+Why a loop around ``mj_step`` and not ``mujoco.rollout`` or EnvPool
 (docs/dmc.md, "physics=mujoco"): ``rollout`` returns neither the solver warm
 start (without it the next call's Newton solve starts elsewhere and the
 trajectory leaves dm_control's) nor the ``mj_step1`` quantities the
@@ -40,10 +37,12 @@ observation reads; EnvPool pins an older MuJoCo than the one dm_control
 
 from __future__ import annotations
 
-import copy
+import atexit
+import json
 import os
+import tempfile
 import threading
-from concurrent.futures import ThreadPoolExecutor
+import time
 from typing import Any
 
 import jax
@@ -54,25 +53,20 @@ from flax import struct
 from mujoco import mjx
 
 from envs import core, host
+from envs.dmc import native_host
 from envs.dmc.base import DMCData, DMCEnv
+from envs.dmc.native_host import STATE_SPEC
 
-__all__ = ["HostPhysics", "NativeEnv", "STATE_SPEC", "check_threads", "reset_seed"]
+__all__ = ["HostPhysics", "NativeEnv", "STATE_SPEC", "check_workers", "reset_seed"]
 
-# What one env's state is (mj_getState / mj_setState): time, qpos, qvel, act,
-# actuator history, plugin state, and qacc_warmstart, which the constraint
-# solver starts from (the same converged step from another start differs in
-# the last bits, and contacts grow that).
-STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
-
-
-def check_threads(threads: int | None) -> int:
-    """``threads`` (``None``: the cores this process may use) as a positive int."""
-    if threads is None:
+def check_workers(workers: int | None) -> int:
+    """``workers`` (``None``: the cores this process may use) as a positive int."""
+    if workers is None:
         return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise ValueError(f"physics_threads={threads!r} must be an integer >= 1 "
-                         "(host threads stepping physics=mujoco; null: one per core)")
-    return threads
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"physics_workers={workers!r} must be an integer >= 1 "
+                         "(host processes stepping physics=mujoco; null: one per core)")
+    return workers
 
 
 def reset_seed(key: jax.Array) -> jax.Array:
@@ -130,103 +124,136 @@ def fields_read(port: DMCEnv) -> dict[str, tuple[int, ...]]:
     return dict(sorted(seen.items()))
 
 
-class _Slot:
-    """What one thread steps with: an ``MjData`` and, for resets, a dm_control env.
-
-    Slots belong to the pool, not to threads: Python clears a thread's locals
-    whenever a callback from one of XLA's threads returns, and a MuJoCo object
-    freed there crashes.
-    """
-
-    def __init__(self, sim: HostSim, env=None):
-        self.sim, self._env = sim, env
-        self.data = mujoco.MjData(sim.model)
-
-    @property
-    def env(self):
-        if self._env is None:
-            self._env = self.sim.load()
-        return self._env
-
-
 class HostSim:
-    """The host side of one task: dm_control envs for resets, MuJoCo for steps.
+    """The host side of one task: rows in, rows out (``native_host``).
 
-    ``threads`` slots (:class:`_Slot`), each with its own dm_control
-    environment (resets) and ``MjData`` (steps); one host call splits its rows
-    into contiguous slices, one slice per slot, and runs them on a thread pool
-    (calls are serialised). The stepping model is shared (``mj_step`` only
-    reads it): dm_control's, after one ``initialize_episode`` (which writes
-    every per-episode constant, e.g. finger-spin's hinge damping, into it).
+    A call's rows run here (a dm_control env for resets and an ``MjData`` for
+    steps, both of this process) or, where that has been faster (:meth:`_spread`),
+    in ``min(workers, n)`` slices, one per worker process (started on first
+    need), on rows in a buffer in shared memory (``native_host.Layout``) that
+    grows with the largest call. Calls are serialised.
     """
 
-    def __init__(self, domain: str, task: str, fields: dict, task_params, threads: int):
-        self.domain, self.task, self.threads = domain, task, threads
-        self.fields, self._task_params = fields, task_params
-        env = self.load()
-        # A copy: slot 0's dm_control env writes the next episodes' targets into
-        # its own model, which nothing else may read meanwhile.
-        self.model: mujoco.MjModel = copy.deepcopy(env.physics.model.ptr)
-        self.n_sub_steps = int(env._n_sub_steps)
+    def __init__(self, domain: str, task: str, fields: dict, params: dict, sources: dict,
+                 workers: int):
+        self.domain, self.task, self.workers = domain, task, workers
+        self.sources = sources
+        self._env = native_host.load(domain, task)
+        self.model: mujoco.MjModel = native_host.stepping_model(self._env)
+        self._data = mujoco.MjData(self.model)
+        self.n_sub_steps = int(self._env._n_sub_steps)
         self.nstate = int(mujoco.mj_stateSize(self.model, STATE_SPEC))
         self.nu = int(self.model.nu)
+        self.layout = native_host.Layout(self.nstate, self.nu, fields, params)
         self._lock = threading.Lock()
-        self._slots = [_Slot(self, env)]
-        self._pool = (ThreadPoolExecutor(threads, thread_name_prefix=f"{domain}-{task}")
-                      if threads > 1 else None)
+        self._procs: list[host.WorkerProcess] = []
+        self._capacity, self._path, self._views = 0, None, None
+        self._cost: dict[tuple[str, int, bool], float] = {}  # seconds per call (_spread)
+        self._calls = 0
 
-    def load(self):
-        """A dm_control environment of the task, reset once."""
-        from dm_control import suite
+    # -- the shared buffer and the workers ------------------------------------
+    def _reserve(self, n: int) -> None:
+        """A buffer of at least ``n`` rows, mapped by every worker."""
+        if n <= self._capacity:
+            return
+        capacity = max(n, 2 * self._capacity, 8)
+        fd, path = tempfile.mkstemp(prefix=f"rcjax-{self.domain}-",
+                                    dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+        os.ftruncate(fd, self.layout.nbytes(capacity))
+        os.close(fd)
+        buffer = np.memmap(path, np.uint8, "r+", shape=(self.layout.nbytes(capacity),))
+        self._call(self._procs, [("attach", (path, capacity))] * len(self._procs))
+        self._drop_buffer()
+        self._capacity, self._path = capacity, path
+        self._views = self.layout.views(buffer, capacity)
 
-        env = suite.load(self.domain, self.task)
-        env.reset()
-        return env
+    def _drop_buffer(self) -> None:
+        if self._path is not None:
+            os.unlink(self._path)  # the maps stay valid until dropped
+            self._path = None
 
-    def _map(self, fn, n: int) -> None:
-        """``fn(slot, lo, hi)`` over ``n`` rows in contiguous slices, one per slot."""
-        parts = max(1, min(self.threads, n))
-        with self._lock:
-            while len(self._slots) < parts:
-                self._slots.append(_Slot(self))
-            if parts == 1:
-                fn(self._slots[0], 0, n)
-                return
+    def _start(self, k: int) -> None:
+        """Worker processes ``0..k-1`` running (started together)."""
+        spec = json.dumps({**self.layout.spec, "sources": self.sources})
+        new = [host.WorkerProcess([native_host.__file__, "{fd}", self.domain, self.task, spec],
+                                  f"physics=mujoco worker {i}", f"{self.domain}-{self.task}",
+                                  WORKER_TIMEOUT_S)
+               for i in range(len(self._procs), k)]
+        try:
+            for w in new:
+                nstate = w.recv()
+                if nstate != self.nstate:
+                    raise host.HostEnvError(f"{w.label}: state size {nstate}, expected "
+                                            f"{self.nstate}")
+            if self._path is not None:
+                self._call(new, [("attach", (self._path, self._capacity))] * len(new))
+        except host.HostEnvError:
+            for w in new:
+                w.proc.kill()
+            raise
+        self._procs += new
+
+    @staticmethod
+    def _call(workers, messages) -> None:
+        """Sends each worker its message, then collects every reply (so the
+        protocol stays in step) and raises the first error."""
+        for w, m in zip(workers, messages):
+            w.send(m)
+        errors = []
+        for w in workers:
+            try:
+                w.recv()
+            except host.HostEnvError as e:
+                errors.append(e)
+        if errors:
+            raise errors[0]
+
+    def _spread(self, kind: str, n: int) -> bool:
+        """Whether ``n`` rows run on the workers rather than here: whichever of
+        the two has cost less per call of this kind and size so far (each is
+        tried once, and the slower one again every 256 calls, as timings
+        drift). Only the wall time depends on it."""
+        if min(self.workers, n) <= 1:
+            return False
+        here, there = (self._cost.get((kind, n, w)) for w in (False, True))
+        if here is None or there is None:
+            return here is not None
+        self._calls += 1
+        return (there < here) != (self._calls % 256 == 0)
+
+    def _run(self, kind: str, n: int) -> None:
+        """Rows ``0..n-1`` of the buffer, here or in slices over the workers."""
+        spread = self._spread(kind, n)
+        if spread:
+            parts = min(self.workers, n)
+            self._start(parts)
             bounds = np.linspace(0, n, parts + 1).astype(int)
-            futures = [self._pool.submit(fn, slot, lo, hi)
-                       for slot, lo, hi in zip(self._slots, bounds[:-1], bounds[1:])]
-            for f in futures:
-                f.result()
+        t = time.perf_counter()
+        if spread:
+            self._call(self._procs[:parts], [(kind, (int(lo), int(hi)))
+                                             for lo, hi in zip(bounds[:-1], bounds[1:])])
+        elif kind == "step":
+            native_host.step_rows(self.model, self._data, self.n_sub_steps, self._views, 0, n)
+        else:
+            native_host.reset_rows(self._env, self.sources, self._views, 0, n)
+        cost, key = time.perf_counter() - t, (kind, n, spread)
+        self._cost[key] = cost if key not in self._cost else 0.8 * self._cost[key] + 0.2 * cost
 
-    def _outputs(self, n: int) -> tuple[np.ndarray, dict]:
-        return (np.empty((n, self.nstate), np.float64),
-                {k: np.empty((n, *s), np.float32) for k, s in self.fields.items()})
-
-    def _read(self, d: mujoco.MjData, i: int, fields: dict) -> None:
-        for name, out in fields.items():
-            out[i] = getattr(d, name).reshape(out.shape[1:])
+    def _outputs(self, n: int):
+        v = self._views
+        return (to_words(v.state[:n]), {k: a[:n].copy() for k, a in v.fields.items()},
+                {k: a[:n].copy() for k, a in v.params.items()})
 
     # -- the two host functions (rows in, rows out) --------------------------
     def reset(self, seed: np.ndarray):
         """``seed [n]`` -> ``(state words [n, 2S], fields, task params)`` of
         dm_control's ``reset()`` with ``task.random = RandomState(seed)``."""
         n = seed.shape[0]
-        state, fields = self._outputs(n)
-        params = [None] * n
-
-        def rows(slot, lo, hi):
-            env = slot.env
-            physics = env.physics
-            for i in range(lo, hi):
-                env.task._random = np.random.RandomState(int(seed[i]))
-                env.reset()
-                mujoco.mj_getState(physics.model.ptr, physics.data.ptr, state[i], STATE_SPEC)
-                self._read(physics.data.ptr, i, fields)
-                params[i] = self._task_params(physics)
-
-        self._map(rows, n)
-        task = {k: np.stack([np.asarray(p[k], np.float32) for p in params]) for k in params[0]}
-        return to_words(state), fields, task
+        with self._lock:
+            self._reserve(n)
+            self._views.seed[:n] = seed
+            self._run("reset", n)
+            return self._outputs(n)
 
     def step(self, words: np.ndarray, action: np.ndarray):
         """``(state words [n, 2S], action [n, nu])`` -> ``(state words, fields)``
@@ -237,26 +264,29 @@ class HostSim:
                 f"{self.domain}-{self.task}: physics=mujoco step got states of shape "
                 f"{words.shape[1:]} and actions of shape {action.shape[1:]}; expected "
                 f"({2 * self.nstate},) and ({self.nu},)")
-        start = from_words(words)
-        ctrl = np.asarray(action, np.float64)
-        state, fields = self._outputs(n)
-        m, nsub = self.model, self.n_sub_steps
+        with self._lock:
+            self._reserve(n)
+            self._views.start[:n] = from_words(words)
+            self._views.ctrl[:n] = action
+            self._run("step", n)
+            return self._outputs(n)[:2]
 
-        def rows(slot, lo, hi):
-            d = slot.data
-            for i in range(lo, hi):
-                mujoco.mj_setState(m, d, start[i], STATE_SPEC)
-                d.ctrl[:] = ctrl[i]
-                mujoco.mj_step(m, d, nsub)
-                mujoco.mj_step1(m, d)
-                mujoco.mj_getState(m, d, state[i], STATE_SPEC)
-                self._read(d, i, fields)
-
-        self._map(rows, n)
-        return to_words(state), fields
+    def close(self) -> None:
+        with self._lock:
+            for w in self._procs:
+                w.close()
+            self._procs = []
+            self._drop_buffer()
 
 
 _SIMS: dict[tuple, HostSim] = {}
+WORKER_TIMEOUT_S = float(os.environ.get("RCJAX_MUJOCO_WORKER_TIMEOUT", "300"))
+
+
+@atexit.register
+def close_all() -> None:
+    for sim in _SIMS.values():
+        sim.close()
 
 
 class NativeEnv:
@@ -269,18 +299,18 @@ class NativeEnv:
 
     physics = "mujoco"
 
-    def __init__(self, port_cls: type[DMCEnv], threads: int | None = None):
-        self.threads = check_threads(threads)
+    def __init__(self, port_cls: type[DMCEnv], workers: int | None = None):
+        self.workers = check_workers(workers)
         port = port_cls(physics="faithful")
         self.port = port
         self.name, self.domain, self.task = port.name, port.domain, port.task
         self.observation_size, self.action_size = port.observation_size, port.action_size
         self.episode_length, self.n_sub_steps = port.episode_length, port.n_sub_steps
         self.fields = fields_read(port)
-        key = (port_cls, self.threads)
+        key = (port_cls, self.workers)
         if key not in _SIMS:
-            _SIMS[key] = HostSim(port.domain, port.task, self.fields,
-                                 port.task_params_from_physics, self.threads)
+            _SIMS[key] = HostSim(port.domain, port.task, self.fields, port.task_param_shapes,
+                                 port.task_param_sources, self.workers)
         self.sim = _SIMS[key]
         self.mj_model = self.sim.model  # dm_control's model, as stepped
         assert self.sim.n_sub_steps == self.n_sub_steps, (self.name, self.sim.n_sub_steps)
@@ -292,8 +322,7 @@ class NativeEnv:
     # ------------------------------------------------------------- contract
 
     def reset(self, key: jax.Array) -> core.EnvState:
-        words, fields, task = host.pure_rows(
-            self.sim.reset, self._reset_shapes, (reset_seed(key),), (0,))
+        words, fields, task = host.pure_rows(self.sim.reset, self._reset_shapes, reset_seed(key))
         data = DMCData(physics=HostPhysics(words, fields), task=task)
         return core.initial_state(data, self.port._observe(data))
 
@@ -304,8 +333,8 @@ class NativeEnv:
                              f"({self.action_size},) (one env; vmap for several)")
         # The raw action is the control, as dm_control sets it; MuJoCo clamps
         # it to ctrlrange, and r_aux is taken on that clamped control.
-        words, fields = host.pure_rows(
-            self.sim.step, self._step_shapes, (state.data.physics.state, action), (1, 1))
+        words, fields = host.pure_rows(self.sim.step, self._step_shapes,
+                                       state.data.physics.state, action)
         data = state.data.replace(physics=HostPhysics(words, fields))
         r_base, r_aux = self.rewards(state.replace(data=data), action)
         return core.next_state(state, data, self.port._observe(data), r_base, r_aux,

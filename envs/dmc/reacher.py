@@ -57,12 +57,7 @@ class Reacher(DMCEnv):
         target = jnp.stack([radius * jnp.sin(angle), radius * jnp.cos(angle)])
         return physics.replace(qpos=qpos), {"target": target}
 
-    def task_params_from_physics(self, physics):
-        target = np.asarray(physics.named.model.geom_pos["target", ["x", "y"]])
-        return {"target": target.astype(np.float32)}
-
-    def task_params_to_physics(self, physics, task):
-        physics.named.model.geom_pos["target", ["x", "y"]] = np.asarray(task["target"])
+    task_param_sources = {"target": ("geom", "target", "pos", (0, 1))}
 
     def _finger_to_target(self, data: DMCData) -> jax.Array:
         return data.task["target"] - data.physics.geom_xpos[self.geom_id("finger"), :2]

@@ -1,4 +1,4 @@
-"""``walker-run`` (and ``walker-walk``/``walker-stand``): MJX port of
+"""``walker-run`` and ``walker-walk``: MJX port of
 ``dm_control.suite.walker.PlanarWalker``.
 
 Model: ``walker.xml`` from the installed dm_control, unchanged.
@@ -16,10 +16,11 @@ Model: ``walker.xml`` from the installed dm_control, unchanged.
   ``torso_subtreelinvel`` sensor.
 * Control timestep 0.025 s = 10 physics steps of 0.0025 s, 25 s = 1000 steps.
 
-``Run`` uses ``_RUN_SPEED`` (8 m/s), ``Walk`` ``_WALK_SPEED`` (1 m/s),
-``Stand`` speed 0 (no move term); another speed is one more three-line
-subclass. ``move_speed`` is a variant attribute (``DMCEnv.variant_attrs``):
-one compiled step serves Run and Walk.
+``Run`` uses ``_RUN_SPEED`` (8 m/s), ``Walk`` ``_WALK_SPEED`` (1 m/s).
+``Stand`` (speed 0, no move term) exists as a class but is not registered in
+``envs/__init__.py``; another speed is one more three-line subclass.
+``move_speed`` is a variant attribute (``DMCEnv.variant_attrs``): one
+compiled step serves Run and Walk.
 """
 
 from __future__ import annotations

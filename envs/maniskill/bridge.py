@@ -19,16 +19,10 @@ import atexit
 import json
 import os
 import secrets
-import socket
-import subprocess
-import sys
-import tempfile
-import time
-from multiprocessing.connection import Connection
 
 import numpy as np
 
-from envs.host import HostEnvError
+from envs.host import HostEnvError, WorkerProcess
 
 try:  # the CLI prints a ConfigError as one line (rcjax/train.py)
     from rcjax.config import ConfigError as _SetupError
@@ -64,64 +58,9 @@ def require_maniskill() -> None:
             f"with: pip install -e '.[maniskill]' (docs/maniskill.md)")
 
 
-class _Worker:
-    """One worker process and its socket."""
-
-    def __init__(self, slot: int, task: str, kwargs: dict):
-        self.slot, self.task = slot, task
-        parent, child = socket.socketpair()
-        self.log = tempfile.TemporaryFile(mode="w+")  # the worker's stderr, for error messages
-        env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-        self.proc = subprocess.Popen(
-            [sys.executable, WORKER, str(child.fileno()), task, json.dumps(kwargs)],
-            pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            stderr=self.log, env=env, close_fds=True)
-        child.close()
-        self.conn = Connection(parent.detach())
-
-    def send(self, msg) -> None:
-        try:
-            self.conn.send(msg)
-        except (BrokenPipeError, ConnectionResetError, OSError):
-            pass  # reported by recv(), which sees the exit code
-
-    def recv(self):
-        """The payload of the next ``("ok", payload)``; raises ``HostEnvError`` otherwise."""
-        deadline = time.monotonic() + REPLY_TIMEOUT_S
-        while True:
-            try:
-                if self.conn.poll(0.5):
-                    status, payload = self.conn.recv()
-                    break
-            except (EOFError, OSError):
-                self.proc.wait(timeout=5)
-                raise HostEnvError(self._died()) from None
-            if self.proc.poll() is not None:
-                raise HostEnvError(self._died())
-            if time.monotonic() > deadline:
-                raise HostEnvError(f"ManiSkill worker {self.slot} ({self.task}, pid "
-                                   f"{self.proc.pid}) did not answer within "
-                                   f"{REPLY_TIMEOUT_S:.0f} s")
-        if status != "ok":
-            raise HostEnvError(f"ManiSkill worker {self.slot} ({self.task}): {payload}")
-        return payload
-
-    def _died(self) -> str:
-        self.log.seek(0)
-        lines = [ln.strip() for ln in self.log.read().splitlines() if ln.strip()]
-        last = f"; its last stderr line: {lines[-1]}" if lines else ""
-        return (f"ManiSkill worker {self.slot} ({self.task}, pid {self.proc.pid}) died "
-                f"(exit code {self.proc.returncode}){last}")
-
-    def close(self) -> None:
-        self.send(("close", None))
-        try:
-            self.proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        self.conn.close()
-        self.log.close()
+def _worker(slot: int, task: str, kwargs: dict) -> WorkerProcess:
+    return WorkerProcess([WORKER, "{fd}", task, json.dumps(kwargs)],
+                         f"ManiSkill worker {slot}", task, REPLY_TIMEOUT_S)
 
 
 class HostPool:
@@ -129,7 +68,7 @@ class HostPool:
 
     def __init__(self, task: str, sizes: tuple[int, int, int], kwargs: dict):
         self.task, self.sizes, self.kwargs = task, sizes, kwargs
-        self.workers: list[_Worker | None] = []
+        self.workers: list[WorkerProcess | None] = []
         self.tokens = np.zeros(0, np.int32)  # current episode token per slot (-1: none)
         self._next_token = secrets.randbelow(2**30)  # differs between processes
 
@@ -150,7 +89,7 @@ class HostPool:
         started = []
         for i in range(n):
             if self.workers[i] is None:
-                self.workers[i] = _Worker(i, self.task, self.kwargs)
+                self.workers[i] = _worker(i, self.task, self.kwargs)
                 self.tokens[i] = -1
                 started.append(i)
         errors = []

@@ -13,8 +13,8 @@ w_target: null             # target weight of r_aux, in [0, 1); list = sweep
 seeds: 1                   # how many seeds (vmapped)
 seed: 0                    # first seed
 total_steps: null          # env steps per run
-physics: fast              # DM Control: mujoco (MuJoCo C on host threads) | fast (MJX, line search capped) | faithful (MJX, dm_control's settings); docs/dmc.md
-physics_threads: null      # physics=mujoco: host threads stepping the envs (null: one per core); never changes a result
+physics: mujoco            # DM Control: mujoco (MuJoCo C on the host, dm_control's dynamics) | fast (MJX, line search capped) | faithful (MJX, dm_control's settings); docs/dmc.md
+physics_workers: null      # physics=mujoco: host processes stepping the envs (null: one per core); never changes a result
 reward_formulation: outcome_outside  # mobile-robot: outcome_outside (r_g outside the curriculum) | outcome_in_base (ablation)
 
 # Switch criteria (SPEC section 1)
