@@ -59,6 +59,7 @@ from envs.dmc.native_host import STATE_SPEC
 
 __all__ = ["HostPhysics", "NativeEnv", "STATE_SPEC", "check_workers", "reset_seed"]
 
+
 def check_workers(workers: int | None) -> int:
     """``workers`` (``None``: the cores this process may use) as a positive int."""
     if workers is None:
