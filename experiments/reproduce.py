@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
+import envs
 from rcjax.config import ConfigError, check_keys
 from rcjax.logger import read_history
 from rcjax.train import RESUMABLE
@@ -55,6 +56,7 @@ class Experiment:
     envs: tuple[str, ...]
     jobs: dict[str, tuple[str, ...]]  # label -> rcjax.train overrides
     common: tuple[str, ...] = ()
+    per_family: dict[str, tuple[str, ...]] = field(default_factory=dict)  # envs.family(name)
     per_env: dict[str, tuple[str, ...]] = field(default_factory=dict)
     metrics: tuple[str, ...] = ("r_base", "r_w_target")
     smooth: int = 200  # Savitzky-Golay window, in logged chunks
@@ -62,7 +64,8 @@ class Experiment:
 
     def overrides(self, env: str, job: str, extra=()) -> list[str]:
         """The ``rcjax.train`` arguments of one program (later ones win)."""
-        return [f"env={env}", *self.common, *self.per_env.get(env, ()), *self.jobs[job], *extra]
+        return [f"env={env}", *self.common, *self.per_family.get(envs.family(env), ()),
+                *self.per_env.get(env, ()), *self.jobs[job], *extra]
 
     def run_dir(self, root: str, env: str, job: str) -> str:
         """``<root>/<experiment>/<env>/<job>``, the job's label made a safe name."""
@@ -80,13 +83,15 @@ def load(name: str) -> Experiment:
         raise ReproduceError(f"experiment {name!r} is not known; allowed: {', '.join(names())}")
     with open(path) as f:
         raw = yaml.safe_load(f)
-    allowed = {"title", "envs", "jobs", "common", "per_env", "metrics", "smooth", "last_steps"}
+    allowed = {"title", "envs", "jobs", "common", "per_family", "per_env", "metrics", "smooth",
+               "last_steps"}
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ReproduceError(f"{path}: key {unknown[0]!r} is not known; "
                              f"allowed: {', '.join(sorted(allowed))}")
     overrides = [*raw.get("common", ()), *(a for v in raw["jobs"].values() for a in v),
-                 *(a for v in (raw.get("per_env") or {}).values() for a in v)]
+                 *(a for v in (raw.get("per_env") or {}).values() for a in v),
+                 *(a for v in (raw.get("per_family") or {}).values() for a in v)]
     try:
         check_keys(a.split("=", 1)[0] for a in overrides)
     except ConfigError as e:
@@ -95,6 +100,7 @@ def load(name: str) -> Experiment:
         name=name, title=raw["title"], envs=tuple(raw["envs"]),
         jobs={k: tuple(v) for k, v in raw["jobs"].items()},
         common=tuple(raw.get("common", ())),
+        per_family={k: tuple(v) for k, v in (raw.get("per_family") or {}).items()},
         per_env={k: tuple(v) for k, v in (raw.get("per_env") or {}).items()},
         metrics=tuple(raw.get("metrics", Experiment.metrics)),
         smooth=int(raw.get("smooth", Experiment.smooth)),

@@ -60,11 +60,12 @@ CHOICES = {
     "physics": ("faithful", "fast", "mujoco"),  # envs.dmc.base.PHYSICS, envs.dmc.native
     "matmul_dtype": tuple(MATMUL_DTYPES),
     "reward_formulation": ("outcome_outside", "outcome_in_base"),  # envs.mobile_robot.rewards
+    "aux_formulation": ("printed", "normalized"),  # envs.dmc.base.AUX_FORMULATIONS
 }
 
 # Options of one env family, passed to envs.make: key -> family. Another
 # family's env takes only the default (conf/config.yaml).
-ENV_OPTIONS = {"physics": "dmc", "reward_formulation": "mobile_robot"}
+ENV_OPTIONS = {"physics": "dmc", "aux_formulation": "dmc", "reward_formulation": "mobile_robot"}
 FAMILY_NAMES = {"dmc": "DM Control tasks", "mobile_robot": "mobile-robot env"}
 _YAML_DEFAULTS = flat_defaults()
 

@@ -55,12 +55,14 @@ def test_seeds_and_lists_expand_into_vmapped_runs():
 
 
 def test_physics_reaches_the_dm_control_env_only():
-    assert resolve(flat_defaults(env="walker-run")).env_kwargs == {"physics": "mujoco",
-                                                                   "workers": None}
+    printed = {"aux_formulation": "printed"}
+    assert resolve(flat_defaults(env="walker-run")).env_kwargs == {
+        "physics": "mujoco", "workers": None, **printed}
     assert resolve(flat_defaults(env="walker-run", physics="fast")).env_kwargs == {
-        "physics": "fast"}
-    assert resolve(flat_defaults(env="walker-run", physics="faithful")).env_kwargs == {
-        "physics": "faithful"}
+        "physics": "fast", **printed}
+    assert resolve(flat_defaults(env="walker-run", physics="faithful",
+                                 aux_formulation="normalized")).env_kwargs == {
+        "physics": "faithful", "aux_formulation": "normalized"}
     assert resolve(flat_defaults(env="mobile-robot")).env_kwargs == {
         "reward_formulation": "outcome_outside"}
 
@@ -111,6 +113,10 @@ def test_the_config_is_not_mutated():
      "matmul_dtype='float16' is not allowed; choose one of: float32, bfloat16"),
     (dict(env="mobile-robot", physics="faithful"),
      "physics='faithful' applies to the DM Control tasks only"),
+    (dict(aux_formulation="squared"),
+     "aux_formulation='squared' is not allowed; choose one of: printed, normalized"),
+    (dict(env="mobile-robot", aux_formulation="normalized"),
+     "aux_formulation='normalized' applies to the DM Control tasks only"),
     (dict(reward_formulation="outcome_in_base"),
      "reward_formulation='outcome_in_base' applies to the mobile-robot env only"),
     (dict(env="mobile-robot", reward_formulation="inside"),

@@ -227,3 +227,27 @@ def test_a_dead_worker_is_one_clear_error():
     with pytest.raises(HostEnvError, match=r"physics=mujoco worker 1 \(cheetah-run, pid \d+\) "
                                            r"died \(exit code -9\)"):
         sim._call(sim._procs, [("step", (0, 0))] * 2)
+
+
+# ------------------------------------------------------------ the action term
+
+# Hand-computed: walker's six actuators, ctrlrange [-1, 1]; 2.0 and -3.0 are
+# clamped to 1 and -1, so sum |a| = 0.5 + 1 + 1 + 0 + 0.25 + 1 = 3.75.
+ACTION = [0.5, -1.0, 2.0, 0.0, -0.25, -3.0]
+AUX = {"printed": -3.75, "normalized": 1 - 3.75 / 6}
+
+
+@pytest.mark.parametrize("formulation", list(AUX))
+def test_the_action_term_in_both_formulations(formulation):
+    env = envs.make("walker-run", physics="mujoco", workers=1, aux_formulation=formulation)
+    state = env.reset(jax.random.PRNGKey(0))
+    _, r_aux = env.rewards(state, jnp.asarray(ACTION))
+    np.testing.assert_allclose(r_aux, AUX[formulation], rtol=1e-6)
+    stepped = jax.jit(env.step)(state, jnp.asarray(ACTION))
+    np.testing.assert_allclose(stepped.r_aux, AUX[formulation], rtol=1e-6)
+    # The MJX ports share the formula (envs.dmc.base.DMCEnv.aux_reward).
+    mjx_env = envs.make("walker-run", physics="fast", aux_formulation=formulation)
+    np.testing.assert_allclose(mjx_env.aux_reward(mjx_env.clip_action(jnp.asarray(ACTION))),
+                               AUX[formulation], rtol=1e-6)
+    with pytest.raises(ValueError, match="aux_formulation='x' is not allowed"):
+        envs.make("walker-run", physics="fast", aux_formulation="x")

@@ -59,6 +59,9 @@ def test_overrides_are_applied_in_order_and_dirs_are_safe_names(tmp_path):
     args = exp.overrides("mobile-robot", "RC-TD3", ["total_steps=1000"])
     assert args == ["env=mobile-robot", "seeds=3", "w_target=[0.25,0.5,0.75]",
                     "algo=td3", "curriculum=rc", "total_steps=1000"]
+    # The DM Control tasks take their family's overrides: r_aux on the table's scale.
+    assert exp.overrides("walker-run", "SAC") == [
+        "env=walker-run", "seeds=3", "aux_formulation=normalized", "algo=sac", "curriculum=none"]
     exp = reproduce.load("fig_resets")
     assert exp.run_dir("r", "finger-spin", "RC-SAC reset buffer") == \
         os.path.join("r", "fig_resets", "finger-spin", "RC-SAC_reset_buffer")

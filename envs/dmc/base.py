@@ -78,7 +78,8 @@ from envs import core
 from envs.dmc import line_search as line_search_loop
 from envs.dmc import native_host
 
-__all__ = ["DMCData", "DMCEnv", "LINE_SEARCH", "PHYSICS", "tolerance", "step1"]
+__all__ = ["AUX_FORMULATIONS", "DMCData", "DMCEnv", "LINE_SEARCH", "PHYSICS", "tolerance",
+           "step1"]
 
 # Solver settings (``physics=``), caps on dm_control's values. "faithful" keeps
 # dm_control's XML (Newton, 100-200 iterations, 50 line-search iterations,
@@ -100,6 +101,14 @@ PHYSICS = {
 LINE_SEARCH = {
     "faithful": "early_exit",
     "fast": "scan",
+}
+
+
+# The action term r_aux (docs/dmc.md, "The action term"): the appendix's
+# printed form, and the form in [0, 1] that the paper's table implies.
+AUX_FORMULATIONS = {
+    "printed": core.action_effort,  # -sum_i |a_i|
+    "normalized": lambda a: 1.0 - jnp.mean(jnp.abs(a), axis=-1),  # 1 - (1/d) sum_i |a_i|
 }
 
 
@@ -252,10 +261,16 @@ class DMCEnv:
     # model.site("target").pos[[0, 2]] (native_host.read_task_params).
     task_param_sources: ClassVar[dict[str, tuple]] = {}
 
-    def __init__(self, physics: str = "faithful", line_search: str | None = None) -> None:
+    def __init__(self, physics: str = "faithful", line_search: str | None = None,
+                 aux_formulation: str = "printed") -> None:
         """``line_search``: ``"scan"`` (MJX's own) or ``"early_exit"``; ``None``
-        takes ``LINE_SEARCH[physics]``. Both give the same trajectories."""
+        takes ``LINE_SEARCH[physics]``. Both give the same trajectories.
+        ``aux_formulation``: the action term ``r_aux`` (:data:`AUX_FORMULATIONS`)."""
         self.name = f"{self.domain}-{self.task.replace('_', '-')}"  # turn_easy: turn-easy
+        if aux_formulation not in AUX_FORMULATIONS:
+            raise ValueError(f"aux_formulation={aux_formulation!r} is not allowed; choose one "
+                             f"of: {', '.join(AUX_FORMULATIONS)}")
+        self.aux_formulation = aux_formulation
         if physics not in PHYSICS:
             raise ValueError(f"physics={physics!r} is not allowed; choose one of: "
                              f"{', '.join(PHYSICS)}, mujoco (envs.make builds that one: "
@@ -396,7 +411,7 @@ class DMCEnv:
             data,
             self._observe(data),
             self.get_reward(data),
-            core.action_effort(ctrl),
+            self.aux_reward(ctrl),
             episode_length=self.episode_length,
         )
 
@@ -409,7 +424,7 @@ class DMCEnv:
     def rewards(self, state: core.EnvState, action: jax.Array) -> tuple[jax.Array, jax.Array]:
         """``(r_base, r_aux)`` of the step that applied ``action`` and led to ``state``."""
         r_base = jnp.asarray(self.get_reward(state.data), jnp.float32)
-        r_aux = core.action_effort(self.clip_action(action)).astype(jnp.float32)
+        r_aux = self.aux_reward(self.clip_action(action)).astype(jnp.float32)
         return r_base, r_aux
 
     def state_from_physics(self, physics: Any) -> core.EnvState:
@@ -455,6 +470,10 @@ class DMCEnv:
         return jnp.concatenate([jnp.ravel(jnp.asarray(v)) for v in obs.values()]).astype(
             jnp.float32
         )
+
+    def aux_reward(self, ctrl: jax.Array) -> jax.Array:
+        """``r_aux`` of the applied control, in :attr:`aux_formulation`."""
+        return AUX_FORMULATIONS[self.aux_formulation](ctrl)
 
     def clip_action(self, action: jax.Array) -> jax.Array:
         """The control MuJoCo applies: the action clipped to ``actuator_ctrlrange``."""

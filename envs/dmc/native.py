@@ -300,9 +300,10 @@ class NativeEnv:
 
     physics = "mujoco"
 
-    def __init__(self, port_cls: type[DMCEnv], workers: int | None = None):
+    def __init__(self, port_cls: type[DMCEnv], workers: int | None = None,
+                 aux_formulation: str = "printed"):
         self.workers = check_workers(workers)
-        port = port_cls(physics="faithful")
+        port = port_cls(physics="faithful", aux_formulation=aux_formulation)
         self.port = port
         self.name, self.domain, self.task = port.name, port.domain, port.task
         self.observation_size, self.action_size = port.observation_size, port.action_size

@@ -12,6 +12,9 @@ envs: [pendulum-swingup, walker-run, walker-walk, cheetah-run, reacher-easy, rea
 common: [seeds=3]
 per_env:
   mobile-robot: ["w_target=[0.25,0.5,0.75]"]
+# DM Control's r_aux on the scale of the paper's table (docs/dmc.md, "The action term").
+per_family:
+  dmc: [aux_formulation=normalized]
 jobs:
   SAC: [algo=sac, curriculum=none]
   RC-SAC: [algo=sac, curriculum=rc]

@@ -4,6 +4,9 @@
 title: "Fig. resets: RC-SAC, SAC, and resetting the buffer or the networks at the switch"
 envs: [finger-spin, PullCubeToolMO-v1]
 common: [seeds=2, algo=sac, anneal=linear, anneal_steps=200000]
+# DM Control's r_aux on the scale of the paper's table (docs/dmc.md, "The action term").
+per_family:
+  dmc: [aux_formulation=normalized]
 jobs:
   RC-SAC: [curriculum=rc]
   SAC: [curriculum=none]

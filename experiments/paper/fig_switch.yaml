@@ -6,6 +6,9 @@ envs: [pendulum-swingup, walker-run, walker-walk, cheetah-run, reacher-easy, rea
        finger-spin, finger-turn-easy, finger-turn-hard, ball_in_cup-catch, fish-upright,
        fish-swim]
 common: [seeds=3, algo=sac, w_target=0.5, anneal=linear, anneal_steps=100000]
+# DM Control's r_aux on the scale of the paper's table (docs/dmc.md, "The action term").
+per_family:
+  dmc: [aux_formulation=normalized]
 jobs:
   convergence: [switch=convergence]
   actor_fit: [switch=actor_fit]

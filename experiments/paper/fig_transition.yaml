@@ -6,6 +6,9 @@ envs: [pendulum-swingup, walker-run, walker-walk, cheetah-run, reacher-easy, rea
        finger-spin, finger-turn-easy, finger-turn-hard, ball_in_cup-catch, fish-upright,
        fish-swim]
 common: [seeds=3, w_target=0.5, switch=convergence]
+# DM Control's r_aux on the scale of the paper's table (docs/dmc.md, "The action term").
+per_family:
+  dmc: [aux_formulation=normalized]
 jobs:
   RC-SAC step: [algo=sac, anneal=step]
   RC-SAC linear-50k: [algo=sac, anneal=linear, anneal_steps=50000]

@@ -15,6 +15,7 @@ seed: 0                    # first seed
 total_steps: null          # env steps per run
 physics: mujoco            # DM Control: mujoco (MuJoCo C on the host, dm_control's dynamics) | fast (MJX, line search capped) | faithful (MJX, dm_control's settings); docs/dmc.md
 physics_workers: null      # physics=mujoco: host processes stepping the envs (null: one per core); never changes a result
+aux_formulation: printed   # DM Control r_aux: printed (-sum |a_i|, the appendix) | normalized (1 - mean |a_i|, the scale of the paper's table); docs/dmc.md
 reward_formulation: outcome_outside  # mobile-robot: outcome_outside (r_g outside the curriculum) | outcome_in_base (ablation)
 
 # Switch criteria (SPEC section 1)
