@@ -19,6 +19,7 @@ Per (env, batch), microseconds per env step (one host call for the batch):
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 
 import jax
@@ -89,12 +90,11 @@ def main() -> None:
     p.add_argument("--out", default=None)
     args = p.parse_args()
     device = jax.devices()[0]
+    kind = getattr(device, "device_kind", device.platform)
     results = []
-    for name in args.env:
-        for b in args.batch:
-            r = measure(name, b, args.steps, args.workers)
-            r["device"] = getattr(device, "device_kind", device.platform)
-            report.record(results, r, args.out)
+    for name, b in itertools.product(args.env, args.batch):
+        report.record(results, {**measure(name, b, args.steps, args.workers), "device": kind},
+                      args.out)
     print("\n" + report.table(results, [
         ("env", -18, "env", ""), ("batch", 6, "batch", "d"), ("workers", 8, "workers", "d"),
         ("step us", 9, "step_us", ".0f"), ("host us", 9, "host_us", ".0f"),

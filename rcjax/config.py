@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -112,6 +113,49 @@ class Experiment:
         return jax.vmap(jax.random.PRNGKey)(jnp.asarray(self.seeds, jnp.uint32))
 
 
+# The domain of every leaf hyper-parameter (each value of a sweep list too):
+# key -> (low, high, low included, high included); every value finite.
+_INF = float("inf")
+LEAF_DOMAINS: dict[str, tuple[float, float, bool, bool]] = {
+    "w_target": (0.0, 1.0, True, False),
+    "gamma": (0.0, 1.0, True, False),
+    "tau": (0.0, 1.0, True, True),
+    "lr_actor": (0.0, _INF, False, False),
+    "lr_critic": (0.0, _INF, False, False),
+    "lr_alpha": (0.0, _INF, False, False),
+    "alpha_init": (0.0, _INF, False, False),
+    "anneal_steps": (0.0, _INF, True, False),
+    "t_fixed": (0.0, _INF, True, False),
+    "gamma_fit": (-_INF, _INF, False, False),
+    "gamma_rbase": (-_INF, _INF, False, False),
+    "eps_slope": (0.0, _INF, True, False),
+    "baseline_factor": (0.0, _INF, True, False),
+    "expl_noise_start": (0.0, _INF, True, False),
+    "expl_noise_end": (0.0, _INF, True, False),
+    "expl_noise_steps": (0.0, _INF, True, False),
+    "target_noise": (0.0, _INF, True, False),
+    "noise_clip": (0.0, _INF, True, False),
+}
+# The keys that are true or false.
+FLAGS = ("reset_buffer", "reset_networks", "tensorboard", "progress")
+
+
+def _leaf(key: str, v: float) -> float:
+    low, high, low_in, high_in = LEAF_DOMAINS[key]
+    above = v >= low if low_in else v > low
+    below = v <= high if high_in else v < high
+    if not (math.isfinite(v) and above and below):
+        interval = f"{'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
+        raise ConfigError(f"{key}={v} is outside {interval}")
+    return v
+
+
+def _flag(key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key}={value!r} must be true or false")
+    return value
+
+
 def _one_of(key: str, value: Any) -> str:
     if value not in CHOICES[key]:
         raise ConfigError(f"{key}={value!r} is not allowed; choose one of: "
@@ -181,20 +225,18 @@ def resolve(flat: dict) -> Experiment:
     for key in LEAVES:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")
+        for v in _floats(key, s[key]):  # the other algorithm's leaves too
+            _leaf(key, v)
+    if not isinstance(s["run_dir"], str) or not s["run_dir"].strip():
+        raise ConfigError(f"run_dir={s['run_dir']!r} must be a directory path")
 
     # w_target is the outermost axis after the seed, then the others in field order.
     names = ["w_target"] + [k for k in AGENT_LEAVES[algo] + CURRICULUM_LEAVES if k != "w_target"]
     sweep = {key: _floats(key, s[key]) for key in names}
-    for w in sweep["w_target"]:
-        if not 0.0 <= w < 1.0:
-            raise ConfigError(f"w_target={w} is outside [0, 1)")
-    for key in ("gamma",):
-        for v in sweep[key]:
-            if not 0.0 <= v < 1.0:
-                raise ConfigError(f"{key}={v} is outside [0, 1)")
-    for v in sweep["tau"]:
-        if not 0.0 <= v <= 1.0:
-            raise ConfigError(f"tau={v} is outside [0, 1]")
+    for key in FLAGS:
+        _flag(key, s[key])
+    for key in ("checkpoint_every", "chunks_per_call"):
+        _int(key, s[key], 1)
 
     env = envs.make(env_name, **env_kwargs)
     chunk_steps = _int("chunk_steps", s["chunk_steps"], 1)
@@ -205,13 +247,17 @@ def resolve(flat: dict) -> Experiment:
     hidden = s["hidden"]
     if isinstance(hidden, int):
         hidden = [hidden]
+    if not isinstance(hidden, (list, tuple)) or not hidden:
+        raise ConfigError(f"hidden={hidden!r} must be a non-empty list of layer widths "
+                          "(integers >= 1), e.g. [256,256]")
     hidden = tuple(_int("hidden", h, 1) for h in hidden)
     matmul_dtype = _one_of("matmul_dtype", s["matmul_dtype"])
+    policy_delay = _int("policy_delay", s["policy_delay"], 1)  # TD3's; checked for both
     if algo == "sac":
         agent_cfg = sac.SACConfig(hidden=hidden, matmul_dtype=matmul_dtype)
     else:
         agent_cfg = td3.TD3Config(hidden=hidden, matmul_dtype=matmul_dtype,
-                                  policy_delay=_int("policy_delay", s["policy_delay"], 1))
+                                  policy_delay=policy_delay)
     try:
         cur_cfg = curriculum.CurriculumConfig(
             mode=s["curriculum"], switch=s["switch"], schedule=s["anneal"],
@@ -223,9 +269,10 @@ def resolve(flat: dict) -> Experiment:
         reset_pool = s["reset_pool"]
         reset_pool = (default_reset_pool(chunk_steps * reset_every, env.episode_length)
                       if reset_pool is None else _int("reset_pool", reset_pool, 1))
-        replay_ratio = float(s["replay_ratio"])
-        if replay_ratio <= 0:
-            raise ConfigError(f"replay_ratio={replay_ratio} must be > 0")
+        replay_ratio = _floats("replay_ratio", s["replay_ratio"])
+        if len(replay_ratio) != 1 or not (math.isfinite(replay_ratio[0]) and replay_ratio[0] > 0):
+            raise ConfigError(f"replay_ratio={s['replay_ratio']} must be one finite number > 0")
+        replay_ratio = replay_ratio[0]
         train = TrainConfig(
             algo=algo, agent=agent_cfg, curriculum=cur_cfg,
             batch_size=_int("batch_size", s["batch_size"], 1),

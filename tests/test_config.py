@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import envs
+from rcjax import config
 from rcjax.config import ConfigError, resolve
 from rcjax.defaults import flat_defaults
 
@@ -127,3 +128,55 @@ def test_bad_input_fails_with_one_line_naming_what_is_allowed(overrides, message
         resolve(flat_defaults(**{"env": "walker-run", **overrides}))
     assert message in str(e.value)
     assert "\n" not in str(e.value)
+
+
+# A value outside each key's domain (every key of conf/config.yaml).
+NAN, INF = float("nan"), float("inf")
+BAD_VALUES = {
+    "env": "walker-runn", "algo": "ppo", "curriculum": "sometimes", "switch": "never",
+    "anneal": "exp", "anneal_steps": -1, "w_target": 1.0, "seeds": 0, "seed": -1,
+    "total_steps": 0, "physics": "quick", "physics_workers": 0, "aux_formulation": "squared",
+    "reward_formulation": "outcome_in_base", "t_fixed": -5, "gamma_fit": NAN, "m_fit": 0,
+    "gamma_rbase": INF, "eps_slope": -0.1, "m_slope": 0, "baseline_factor": -1,
+    "smooth_window": 0, "slope_window": 1, "reset_buffer": "yes", "reset_networks": 2,
+    "hidden": [], "matmul_dtype": "float16", "batch_size": 0, "buffer_capacity": 0,
+    "replay_ratio": 0, "chunk_steps": 0, "prefill_steps": -1000, "gamma": 1.0, "tau": 1.5,
+    "lr_actor": NAN, "lr_critic": -1, "lr_alpha": 0, "alpha_init": 0, "policy_delay": 0,
+    "target_noise": -0.2, "noise_clip": -1, "expl_noise_start": -1, "expl_noise_end": NAN,
+    "expl_noise_steps": -1, "reset_pool": 0, "reset_every": 0, "run_dir": "",
+    "checkpoint_every": 0, "chunks_per_call": 0, "tensorboard": "no", "progress": 1,
+}
+# Checked where they are used, by the function named.
+CHECKED_ELSEWHERE = {"resume": "rcjax.train._resume_settings",
+                     "devices": "rcjax.config.local_devices",
+                     "compile_cache": "rcjax.config.compile_cache_dir"}
+
+
+def test_every_key_has_a_bad_value_here_and_a_domain():
+    assert set(BAD_VALUES) | set(CHECKED_ELSEWHERE) == set(flat_defaults())
+    assert set(config.LEAVES) <= set(config.LEAF_DOMAINS)
+
+
+@pytest.mark.parametrize("key", sorted(BAD_VALUES))
+def test_a_value_outside_its_domain_fails_in_one_line_naming_the_key(key):
+    with pytest.raises(ConfigError) as e:
+        resolve(flat_defaults(**{"env": "pendulum-swingup", key: BAD_VALUES[key]}))
+    message = str(e.value)
+    assert message.startswith(f"{key}=") and "\n" not in message, message
+    # A bad value inside a sweep list fails too.
+    if key in config.LEAF_DOMAINS:
+        good = flat_defaults(env="pendulum-swingup")[key]
+        good = config.FAMILY_DEFAULTS["dmc"].get(key, good) if good is None else good
+        with pytest.raises(ConfigError, match=f"^{key}="):
+            resolve(flat_defaults(**{"env": "pendulum-swingup", key: [good, BAD_VALUES[key]]}))
+
+
+def test_the_keys_checked_elsewhere_fail_in_one_line_naming_the_key(tmp_path):
+    from rcjax.train import _resume_settings
+
+    for call, key in [(lambda: config.local_devices(0), "devices"),
+                      (lambda: config.compile_cache_dir(5), "compile_cache"),
+                      (lambda: _resume_settings(flat_defaults(resume=str(tmp_path)), ["resume"]),
+                       "resume")]:
+        with pytest.raises(ConfigError, match=f"^{key}="):
+            call()
