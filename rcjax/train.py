@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 import envs
+from rcjax import memory
 from rcjax.checkpoint import Checkpointer
 from rcjax.config import (
     ConfigError,
@@ -80,7 +81,6 @@ def train(
     chunks run by this call. ``stop_after_chunks`` stops early (as Ctrl-C does)
     once that many chunks are complete in total.
     """
-    os.makedirs(run_dir, exist_ok=True)
     cfg = exp.train
     total_chunks = exp.total_steps // cfg.chunk_steps
     phases = (("prefill", cfg.prefill_chunks), ("training", total_chunks - cfg.prefill_chunks))
@@ -91,6 +91,12 @@ def train(
     env = envs.make(exp.env_name, **exp.env_kwargs)
     runner = runner or Runner(cfg, env, chunks_per_call=chunks_per_call, devices=devices)
     hp = exp.hparams
+    # Before anything is allocated: a sweep that cannot fit fails here, in one line.
+    memory.check_fits(memory.state_bytes(runner, hp, exp.keys()), exp.num_runs, runner.devices)
+    unused = memory.unused_rows(cfg.buffer_capacity, exp.total_steps)
+    if unused and not resume:
+        print(unused, file=sys.stderr)
+    os.makedirs(run_dir, exist_ok=True)
     ts = runner.init(hp, exp.keys())
     ckpt = Checkpointer(run_dir)
     done = 0
