@@ -42,6 +42,7 @@ _REGISTRY: dict[str, tuple[str, str]] = {
     "probe-constant": ("envs.probes", "ConstantReward"),
     "probe-action": ("envs.probes", "ActionReward"),
     "probe-two-step": ("envs.probes", "TwoStep"),
+    "probe-nan-reward": ("envs.probes", "NaNReward"),
 }
 
 

@@ -77,3 +77,14 @@ class TwoStep:
             state, (), jnp.ones(1), second.astype(jnp.float32), action_effort(action),
             episode_length=self.episode_length, terminated=second,
         )
+
+
+class NaNReward(ActionReward):
+    """``probe-action`` whose ``r_base`` is NaN: a learner that trains on it
+    goes non-finite in its first update (the trainer must stop that run)."""
+
+    name = "probe-nan-reward"
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        s = super().step(state, action)
+        return s.replace(r_base=jnp.full_like(s.r_base, jnp.nan))

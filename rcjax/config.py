@@ -307,7 +307,8 @@ def resolve(flat: dict) -> Experiment:
 
     params_cls = sac.SACParams if algo == "sac" else td3.TD3Params
     hparams = HParams(agent=stacked(params_cls, AGENT_LEAVES[algo]),
-                      curriculum=stacked(curriculum.CurriculumParams, CURRICULUM_LEAVES))
+                      curriculum=stacked(curriculum.CurriculumParams, CURRICULUM_LEAVES),
+                      active=jnp.ones(len(rows), jnp.float32))
     if s["resume"] is not None:
         s["run_dir"] = s["resume"]
     return Experiment(

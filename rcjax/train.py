@@ -107,6 +107,9 @@ def train(
             yaml.safe_dump(exp.settings, f, sort_keys=False)
     log = MetricsLog(run_dir, exp.runs, tensorboard=tensorboard,
                      resume_chunk=done if resume else None)
+    if resume:  # a run that failed before stays stopped
+        hp = hp.replace(active=np.where(_failed_runs(run_dir, exp.num_runs), 0.0, 1.0)
+                        .astype(np.float32))
     bar = _progress_bar(exp, done, progress)
     history: dict[str, list] = {}
     t0, compile_s = time.perf_counter(), None
@@ -121,6 +124,7 @@ def train(
                     done += 1
                     chunk_metrics = {k: np.asarray(v[c]) for k, v in metrics.items()}
                     log.write(done, chunk_metrics)
+                    hp = _stop_failed_runs(exp, hp, done, chunk_metrics)
                     for k, v in chunk_metrics.items():
                         history.setdefault(k, []).append(v)
                     _update_bar(bar, cfg.chunk_steps, chunk_metrics)
@@ -140,6 +144,37 @@ def train(
         print(f"rcjax: stopped after {done} of {total_chunks} chunks; continue with "
               f"resume={run_dir}", file=sys.stderr)
     return ts, {k: np.stack(v) for k, v in history.items()}
+
+
+# Metrics that are NaN by design at times (no episode ended, no success defined).
+_MAY_BE_NAN = {"episode_return", "episode_return_base", "success_rate"}
+
+
+def _stop_failed_runs(exp: Experiment, hp, chunk: int, metrics: dict):
+    """Stops each run that went non-finite in this chunk (``metrics['failed']``
+    while it was active), with one line naming it and what went non-finite."""
+    new = np.flatnonzero((metrics["failed"] > 0) & (np.asarray(hp.active) > 0))
+    for i in new:
+        what = [k for k, v in metrics.items() if k not in _MAY_BE_NAN and k != "failed"
+                and np.issubdtype(np.asarray(v).dtype, np.floating) and not np.isfinite(v[i])]
+        run = exp.runs[i]
+        print(f"rcjax: run {run['run']} (seed {run['seed']}) went non-finite in chunk {chunk} "
+              f"({', '.join(what) if what else 'its network parameters'}); it is stopped with "
+              f"its last finite networks, the other runs go on", file=sys.stderr, flush=True)
+    if not new.size:
+        return hp
+    active = np.asarray(hp.active).copy()
+    active[new] = 0.0
+    return hp.replace(active=active)
+
+
+def _failed_runs(run_dir: str, num_runs: int) -> np.ndarray:
+    """[N] bool: the runs that metrics.csv marks as failed in any chunk."""
+    history = read_history(run_dir, num_runs) if os.path.exists(
+        os.path.join(run_dir, "metrics.csv")) else {}
+    if "failed" not in history or not history["failed"].size:
+        return np.zeros(num_runs, bool)
+    return np.nan_to_num(history["failed"]).max(axis=0) > 0
 
 
 def _progress_bar(exp: Experiment, done: int, enabled: bool):
@@ -239,6 +274,12 @@ def _main(cfg) -> None:
     )
     if history:  # from metrics.csv: the whole run, not only this process's chunks
         print(summary(exp, read_history(run_dir, exp.num_runs)))
+    failed = np.flatnonzero(_failed_runs(run_dir, exp.num_runs))
+    if failed.size:
+        print(f"rcjax: {failed.size} of {exp.num_runs} run(s) failed (went non-finite): run(s) "
+              f"{', '.join(str(i) for i in failed)}; see the 'failed' column of "
+              f"{os.path.join(run_dir, 'metrics.csv')}", file=sys.stderr)
+        raise SystemExit(3)
 
 
 def _precheck(argv: list[str]) -> None:

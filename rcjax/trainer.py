@@ -82,10 +82,13 @@ class TrainConfig:
 
 @struct.dataclass
 class HParams:
-    """Leaf hyper-parameters of one run (vmapped: one value per run)."""
+    """Leaf hyper-parameters of one run (vmapped: one value per run), and
+    whether it still trains: ``active`` 0 stops a run that went non-finite
+    (its networks stay as they were; the host sets it, see ``chunk``)."""
 
     agent: Any  # SACParams | TD3Params
     curriculum: curriculum.CurriculumParams
+    active: jax.Array  # float32: 1 trains, 0 stopped
 
 
 @struct.dataclass
@@ -287,8 +290,10 @@ def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: b
     r_base_mean = per_step["r_base"].mean()
 
     cur = ts.curriculum
+    live = hp.active > 0
     if prefill:
         agent = ts.agent
+        failed = ~live
         # Running mean over the prefill chunks (all of equal length).
         n = (ts.step // cfg.chunk_steps).astype(jnp.float32)
         cur = curriculum.set_baseline(cur, (cur.r_base_init * n + r_base_mean) / (n + 1))
@@ -299,6 +304,11 @@ def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: b
     else:
         agent, learn = _learn(cfg, hp, ts.agent, buffer, cur.w, k_learn)
         actor_fit = learn["actor_fit_loss"]
+        # A run whose networks or losses went non-finite keeps its last finite
+        # networks; a stopped run keeps them for good.
+        keep = live & all_finite(agent) & all_finite(learn)
+        agent = jax.tree.map(lambda a, b: jnp.where(keep, a, b), agent, ts.agent)
+        failed = ~keep
 
     new_cur = curriculum.update(
         cfg.curriculum, hp.curriculum, cur, step=step, r_base_mean=r_base_mean,
@@ -317,7 +327,15 @@ def chunk(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, *, prefill: b
         agent=agent, buffer=buffer, curriculum=new_cur, env_state=env_state,
         pool_index=pool_index, episode=episode, step=step, key=key,
     )
-    return ts, _chunk_metrics(hp, cur, new_cur, step, per_step, ended, learn)
+    metrics = _chunk_metrics(hp, cur, new_cur, step, per_step, ended, learn)
+    return ts, {**metrics, "failed": failed.astype(jnp.float32)}
+
+
+def all_finite(tree) -> jax.Array:
+    """Whether every element of every leaf of ``tree`` is finite (a bool scalar)."""
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)
+              if jnp.issubdtype(x.dtype, jnp.inexact)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.ones((), bool)
 
 
 def default_reset_pool(steps: int, episode_length: int) -> int:
