@@ -8,14 +8,21 @@ The step number is the count of chunks completed.
 Orbax refuses zero-size arrays (an MJX model without actuator activations
 has ``act.shape == (N, 0)``), so leaves are saved as a flat dict of the
 non-empty ones and the empty ones are rebuilt from the template on restore.
+
+A run directory is locked while a process trains in it (:class:`RunDirLock`),
+and a checkpoint that cannot be read is reported and passed over.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 
+import filelock
 import jax
 import orbax.checkpoint as ocp
+
+from rcjax.config import ConfigError
 
 
 class Checkpointer:
@@ -35,21 +42,69 @@ class Checkpointer:
         self.manager.save(chunks_done, args=ocp.args.StandardSave(_non_empty(state)))
 
     def restore(self, like, chunks_done: int | None = None):
-        """Restores into the structure, shapes and dtypes of ``like``."""
-        step = self.latest() if chunks_done is None else chunks_done
-        if step is None:
-            raise FileNotFoundError(f"no checkpoint under {self.directory}")
+        """Restores into the structure, shapes and dtypes of ``like``: the
+        checkpoint ``chunks_done`` or, by default, the newest one that reads
+        (one that does not, e.g. truncated on disk, is named in one line on
+        stderr and the one before it is taken)."""
+        if chunks_done is not None:
+            return chunks_done, self._restore(like, chunks_done)
+        steps = sorted(self.manager.all_steps(), reverse=True)
+        if not steps:
+            raise CheckpointError(f"no checkpoint under {self.directory}")
+        for step in steps:
+            try:
+                return step, self._restore(like, step)
+            except Exception as e:  # orbax and tensorstore raise many kinds
+                print(f"rcjax: checkpoint {step} under {self.directory} cannot be read "
+                      f"({type(e).__name__}: {_first_line(e)})", file=sys.stderr, flush=True)
+        raise CheckpointError(f"no checkpoint under {self.directory} can be read (tried "
+                              f"{', '.join(map(str, steps))}); start the run again")
+
+    def _restore(self, like, step: int):
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _non_empty(like))
         saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         leaves, treedef = jax.tree.flatten(like)
-        leaves = [saved.get(str(i), leaf) for i, leaf in enumerate(leaves)]
-        return step, jax.tree.unflatten(treedef, leaves)
+        return jax.tree.unflatten(treedef, [saved.get(str(i), x) for i, x in enumerate(leaves)])
 
     def wait(self) -> None:
         self.manager.wait_until_finished()
 
     def close(self) -> None:
         self.manager.close()
+
+
+class CheckpointError(ConfigError):
+    """No usable checkpoint (the CLI prints it as one line)."""
+
+
+class RunDirInUse(ConfigError):
+    """Another process trains in this run directory."""
+
+
+class RunDirLock:
+    """An exclusive lock on a run directory while one process trains in it
+    (released when the process ends, however it ends)."""
+
+    def __init__(self, run_dir: str):
+        self.path = os.path.join(run_dir, ".rcjax.lock")
+        self.lock = filelock.FileLock(self.path)
+
+    def __enter__(self):
+        try:
+            self.lock.acquire(timeout=0)
+        except filelock.Timeout:
+            raise RunDirInUse(f"run_dir={os.path.dirname(self.path)} is in use by another "
+                              f"rcjax process (it holds {self.path}); wait for it to end or "
+                              f"choose another run_dir") from None
+        return self
+
+    def __exit__(self, *exc):
+        self.lock.release()
+
+
+def _first_line(e: Exception) -> str:
+    text = str(e).strip().splitlines()
+    return text[0][:200] if text else ""
 
 
 def _non_empty(tree) -> dict:
