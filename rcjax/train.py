@@ -292,6 +292,27 @@ def _main(cfg) -> None:
         raise SystemExit(3)
 
 
+_STARTED = time.time()
+
+
+def _forget_hydra_outputs() -> None:
+    """Removes what Hydra wrote for a run that failed before it began (its
+    ``.hydra/`` files and log, made by this process), and the run directory if
+    that leaves it empty: a bad value leaves nothing behind."""
+    from hydra.core.hydra_config import HydraConfig
+
+    out = HydraConfig.get().runtime.output_dir
+    mine = [os.path.join(out, ".hydra", f) for f in ("config.yaml", "hydra.yaml",
+                                                      "overrides.yaml")]
+    mine.append(os.path.join(out, f"{HydraConfig.get().job.name}.log"))
+    for path in mine:
+        if os.path.isfile(path) and os.path.getmtime(path) >= _STARTED - 1:
+            os.remove(path)
+    for d in (os.path.join(out, ".hydra"), out):
+        if os.path.isdir(d) and not os.listdir(d) and not os.path.samefile(d, os.getcwd()):
+            os.rmdir(d)
+
+
 def _precheck(argv: list[str]) -> None:
     """Rejects unknown keys in one line, before Hydra prints its longer error."""
     keys = [a.split("=", 1)[0] for a in argv if "=" in a and not a.startswith("-")]
@@ -312,6 +333,7 @@ def main() -> None:
             _main(cfg)
         except ConfigError as e:
             print(f"rcjax: error: {e}", file=sys.stderr)
+            _forget_hydra_outputs()
             raise SystemExit(2) from None
         except Exception as e:
             # A host env (ManiSkill worker) failed inside the compiled call: the

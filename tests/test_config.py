@@ -1,7 +1,10 @@
 """Config resolution: paper defaults per family, sweeps, and one-line errors."""
 
+import os
+
 import numpy as np
 import pytest
+from cli_run import cli
 
 import envs
 from rcjax import config
@@ -180,3 +183,24 @@ def test_the_keys_checked_elsewhere_fail_in_one_line_naming_the_key(tmp_path):
                        "resume")]:
         with pytest.raises(ConfigError, match=f"^{key}="):
             call()
+
+
+def _cli_value(v) -> str:
+    if isinstance(v, list):
+        return "[" + ",".join(_cli_value(x) for x in v) + "]"
+    return "''" if v == "" else str(v)
+
+
+@pytest.mark.parametrize("key", sorted(BAD_VALUES))
+def test_the_cli_exits_2_in_one_line_and_writes_nothing(key, tmp_path):
+    run_dir = tmp_path / "run"
+    args = [f"{key}={_cli_value(BAD_VALUES[key])}", "compile_cache=null"]
+    if key != "env":
+        args.append("env=pendulum-swingup")
+    if key != "run_dir":
+        args.append(f"run_dir={run_dir}")
+    out = cli(*args, cwd=tmp_path)
+    assert out.returncode == 2, out.stderr
+    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith(f"rcjax: error: {key}="), out.stderr
+    assert os.listdir(tmp_path) == [], os.listdir(tmp_path)  # nothing written
