@@ -2,6 +2,12 @@
 checkpoint that cannot be read or was half written is passed over; one run
 directory serves one process."""
 
+import os
+import signal
+import subprocess
+import sys
+import time
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -64,20 +70,35 @@ TINY = ["env=probe-action", "hidden=[16]", "batch_size=16", "buffer_capacity=100
         "tensorboard=false", "checkpoint_every=1"]
 
 
-def test_a_half_written_checkpoint_is_ignored_and_the_resume_is_exact(tmp_path):
-    # A process killed while orbax writes checkpoint 4 leaves its temporary
-    # directory behind; the resume starts from checkpoint 3 and then equals a
-    # run that was never interrupted.
-    assert cli(*TINY, "total_steps=500", f"run_dir={tmp_path / 'whole'}").returncode == 0
-    assert cli(*TINY, "total_steps=300", f"run_dir={tmp_path / 'cut'}").returncode == 0
-    half = tmp_path / "cut" / "checkpoints" / "4.orbax-checkpoint-tmp-1234567"
-    half.mkdir()
-    (half / "partial").write_bytes(b"\0" * 100)
-    assert Checkpointer(str(tmp_path / "cut")).latest() == 3
-    out = cli(f"resume={tmp_path / 'cut'}", "total_steps=500")
+def test_a_run_killed_while_writing_a_checkpoint_resumes_exactly(tmp_path):
+    # SIGKILL while orbax writes a checkpoint (its temporary directory is there,
+    # an earlier one is complete); the resume starts from the complete one and
+    # then equals a run that was never interrupted.
+    big = [*TINY, "buffer_capacity=3000000"]  # a write that takes a while
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rcjax.train", *big, "total_steps=100000", f"run_dir={cut}"],
+        env=dict(os.environ, JAX_PLATFORMS="cpu"), stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL)
+    deadline, killed_in = time.time() + 300, None
+    while time.time() < deadline and proc.poll() is None:
+        names = os.listdir(cut / "checkpoints") if (cut / "checkpoints").exists() else []
+        writing = [n for n in names if "orbax-checkpoint-tmp" in n]
+        if writing and any(n.isdigit() for n in names):
+            proc.send_signal(signal.SIGKILL)
+            killed_in = writing[0]
+            break
+        time.sleep(0.002)
+    proc.wait()
+    assert killed_in is not None, "the run ended before a checkpoint write could be interrupted"
+    assert killed_in in os.listdir(cut / "checkpoints")  # the write was cut short
+    complete = Checkpointer(str(cut)).latest()
+    assert complete is not None and complete < 8
+    out = cli(f"resume={cut}", "total_steps=800")
     assert out.returncode == 0, out.stderr
-    cut, whole = ((tmp_path / d / "metrics.csv").read_text() for d in ("cut", "whole"))
-    assert cut == whole
+    assert cli(*big, "total_steps=800", f"run_dir={tmp_path / 'whole'}").returncode == 0
+    rows = [(tmp_path / d / "metrics.csv").read_text() for d in ("cut", "whole")]
+    assert rows[0] == rows[1]
 
 
 def test_a_second_process_on_the_same_run_dir_is_refused_in_one_line(tmp_path):
