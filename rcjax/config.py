@@ -116,25 +116,18 @@ class Experiment:
 # The domain of every leaf hyper-parameter (each value of a sweep list too):
 # key -> (low, high, low included, high included); every value finite.
 _INF = float("inf")
+UNIT = (0.0, 1.0, True, False)  # [0, 1)
+CLOSED_UNIT = (0.0, 1.0, True, True)  # [0, 1]
+POSITIVE = (0.0, _INF, False, False)  # (0, inf)
+NON_NEGATIVE = (0.0, _INF, True, False)  # [0, inf)
+FINITE = (-_INF, _INF, False, False)  # (-inf, inf)
 LEAF_DOMAINS: dict[str, tuple[float, float, bool, bool]] = {
-    "w_target": (0.0, 1.0, True, False),
-    "gamma": (0.0, 1.0, True, False),
-    "tau": (0.0, 1.0, True, True),
-    "lr_actor": (0.0, _INF, False, False),
-    "lr_critic": (0.0, _INF, False, False),
-    "lr_alpha": (0.0, _INF, False, False),
-    "alpha_init": (0.0, _INF, False, False),
-    "anneal_steps": (0.0, _INF, True, False),
-    "t_fixed": (0.0, _INF, True, False),
-    "gamma_fit": (-_INF, _INF, False, False),
-    "gamma_rbase": (-_INF, _INF, False, False),
-    "eps_slope": (0.0, _INF, True, False),
-    "baseline_factor": (0.0, _INF, True, False),
-    "expl_noise_start": (0.0, _INF, True, False),
-    "expl_noise_end": (0.0, _INF, True, False),
-    "expl_noise_steps": (0.0, _INF, True, False),
-    "target_noise": (0.0, _INF, True, False),
-    "noise_clip": (0.0, _INF, True, False),
+    "w_target": UNIT, "gamma": UNIT, "tau": CLOSED_UNIT,
+    "lr_actor": POSITIVE, "lr_critic": POSITIVE, "lr_alpha": POSITIVE, "alpha_init": POSITIVE,
+    "anneal_steps": NON_NEGATIVE, "t_fixed": NON_NEGATIVE, "eps_slope": NON_NEGATIVE,
+    "baseline_factor": NON_NEGATIVE, "gamma_fit": FINITE, "gamma_rbase": FINITE,
+    "expl_noise_start": NON_NEGATIVE, "expl_noise_end": NON_NEGATIVE,
+    "expl_noise_steps": NON_NEGATIVE, "target_noise": NON_NEGATIVE, "noise_clip": NON_NEGATIVE,
 }
 # The keys that are true or false.
 FLAGS = ("reset_buffer", "reset_networks", "tensorboard", "progress")
