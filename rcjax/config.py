@@ -215,17 +215,17 @@ def resolve(flat: dict) -> Experiment:
                               f"{env_kwargs.get('physics', 'none')})")
     if env_kwargs.get("physics") == "mujoco":
         env_kwargs["workers"] = workers
-    for key in LEAVES:
+    values = {}
+    for key in LEAVES:  # the other algorithm's leaves are checked too
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")
-        for v in _floats(key, s[key]):  # the other algorithm's leaves too
-            _leaf(key, v)
+        values[key] = [_leaf(key, v) for v in _floats(key, s[key])]
     if not isinstance(s["run_dir"], str) or not s["run_dir"].strip():
         raise ConfigError(f"run_dir={s['run_dir']!r} must be a directory path")
 
     # w_target is the outermost axis after the seed, then the others in field order.
     names = ["w_target"] + [k for k in AGENT_LEAVES[algo] + CURRICULUM_LEAVES if k != "w_target"]
-    sweep = {key: _floats(key, s[key]) for key in names}
+    sweep = {key: values[key] for key in names}
     for key in FLAGS:
         _flag(key, s[key])
     for key in ("checkpoint_every", "chunks_per_call"):

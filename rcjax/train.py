@@ -98,15 +98,15 @@ def train(
         print(unused, file=sys.stderr)
     os.makedirs(run_dir, exist_ok=True)
     with RunDirLock(run_dir):
-        return _train(exp, run_dir, runner, hp, resume=resume, progress=progress,
+        return _train(exp, run_dir, runner, hp, total_chunks, resume=resume, progress=progress,
                       tensorboard=tensorboard, checkpoint_every=checkpoint_every,
                       chunks_per_call=chunks_per_call, stop_after_chunks=stop_after_chunks)
 
 
-def _train(exp, run_dir, runner, hp, *, resume, progress, tensorboard, checkpoint_every,
-           chunks_per_call, stop_after_chunks):
+def _train(exp, run_dir, runner, hp, total_chunks, *, resume, progress, tensorboard,
+           checkpoint_every, chunks_per_call, stop_after_chunks):
+    """``train``'s loop, with the run directory locked."""
     cfg = exp.train
-    total_chunks = exp.total_steps // cfg.chunk_steps
     ts = runner.init(hp, exp.keys())
     ckpt = Checkpointer(run_dir)
     done = 0

@@ -241,8 +241,9 @@ class HostSim:
         self._cost[key] = cost if key not in self._cost else 0.8 * self._cost[key] + 0.2 * cost
 
     def _outputs(self, n: int):
+        """Copies of the results (the buffer is the next call's once the lock is released)."""
         v = self._views
-        return (to_words(v.state[:n]), {k: a[:n].copy() for k, a in v.fields.items()},
+        return (to_words(v.state[:n].copy()), {k: a[:n].copy() for k, a in v.fields.items()},
                 {k: a[:n].copy() for k, a in v.params.items()})
 
     # -- the two host functions (rows in, rows out) --------------------------
