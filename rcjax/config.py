@@ -73,7 +73,9 @@ _YAML_DEFAULTS = flat_defaults()
 # Leaf hyper-parameters: one value or a list (a sweep axis, vmapped).
 AGENT_LEAVES = {"sac": [f.name for f in dataclasses.fields(sac.SACParams)],
                 "td3": [f.name for f in dataclasses.fields(td3.TD3Params)]}
-CURRICULUM_LEAVES = [f.name for f in dataclasses.fields(curriculum.CurriculumParams)]
+# ``rc`` is set per run by the ``curriculum`` key (a sweep axis: ``curriculum=[rc,none]``).
+CURRICULUM_LEAVES = [f.name for f in dataclasses.fields(curriculum.CurriculumParams)
+                     if f.name != "rc"]
 LEAVES = sorted(set(AGENT_LEAVES["sac"]) | set(AGENT_LEAVES["td3"]) | set(CURRICULUM_LEAVES))
 
 # Everything else the CLI takes (one value each).
@@ -156,6 +158,19 @@ def _one_of(key: str, value: Any) -> str:
     return value
 
 
+def _curricula(value: Any) -> list[str]:
+    """``curriculum=rc | none | [rc,none]``: the modes of the sweep's runs."""
+    modes = list(value) if isinstance(value, (list, tuple)) else [value]
+    if not modes:
+        raise ConfigError("curriculum=[] needs at least one of: "
+                          f"{', '.join(CHOICES['curriculum'])}")
+    for mode in modes:
+        _one_of("curriculum", mode)
+    if len(set(modes)) < len(modes):
+        raise ConfigError(f"curriculum={value!r} names a mode twice")
+    return modes
+
+
 def _int(key: str, value: Any, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
         raise ConfigError(f"{key}={value!r} must be an integer >= {minimum}")
@@ -195,7 +210,7 @@ def resolve(flat: dict) -> Experiment:
         if s.get(key) is None:
             s[key] = value
     algo = _one_of("algo", s["algo"])
-    _one_of("curriculum", s["curriculum"])
+    modes = _curricula(s["curriculum"])
     _one_of("switch", s["switch"])
     _one_of("anneal", s["anneal"])
     env_kwargs = {}
@@ -223,9 +238,11 @@ def resolve(flat: dict) -> Experiment:
     if not isinstance(s["run_dir"], str) or not s["run_dir"].strip():
         raise ConfigError(f"run_dir={s['run_dir']!r} must be a directory path")
 
-    # w_target is the outermost axis after the seed, then the others in field order.
+    # w_target is the outermost axis after the seed, then the curriculum (the runs of one
+    # w_target side by side), then the others in field order.
     names = ["w_target"] + [k for k in AGENT_LEAVES[algo] + CURRICULUM_LEAVES if k != "w_target"]
-    sweep = {key: values[key] for key in names}
+    sweep = {"w_target": values["w_target"], "curriculum": modes,
+             **{key: values[key] for key in names[1:]}}
     for key in FLAGS:
         _flag(key, s[key])
     for key in ("checkpoint_every", "chunks_per_call"):
@@ -253,7 +270,8 @@ def resolve(flat: dict) -> Experiment:
                                   policy_delay=policy_delay)
     try:
         cur_cfg = curriculum.CurriculumConfig(
-            mode=s["curriculum"], switch=s["switch"], schedule=s["anneal"],
+            # Several modes share the "rc" program: each run's leaf rc picks its own.
+            mode=modes[0] if len(modes) == 1 else "rc", switch=s["switch"], schedule=s["anneal"],
             smooth_window=_int("smooth_window", s["smooth_window"], 1),
             slope_window=_int("slope_window", s["slope_window"], 2),
             m_fit=_int("m_fit", s["m_fit"], 1), m_slope=_int("m_slope", s["m_slope"], 1),
@@ -293,14 +311,15 @@ def resolve(flat: dict) -> Experiment:
         runs.append({"run": len(runs), "seed": seed, "w_target": values["w_target"],
                      **{k: values[k] for k in swept if k != "w_target"}})
         seeds.append(seed)
-        rows.append(values)
+        mode = values.pop("curriculum")
+        rows.append({**values, "rc": float(mode == "rc")})
 
     def stacked(cls, names):
         return cls(**{n: jnp.asarray([r[n] for r in rows], jnp.float32) for n in names})
 
     params_cls = sac.SACParams if algo == "sac" else td3.TD3Params
     hparams = HParams(agent=stacked(params_cls, AGENT_LEAVES[algo]),
-                      curriculum=stacked(curriculum.CurriculumParams, CURRICULUM_LEAVES),
+                      curriculum=stacked(curriculum.CurriculumParams, CURRICULUM_LEAVES + ["rc"]),
                       active=jnp.ones(len(rows), jnp.float32))
     if s["resume"] is not None:
         s["run_dir"] = s["resume"]

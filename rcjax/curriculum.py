@@ -86,6 +86,10 @@ class CurriculumParams:
     gamma_rbase: float = 0.5  # base_reward threshold
     eps_slope: float = 0.001  # convergence slope threshold (reward per history point)
     baseline_factor: float = 1.5  # convergence: mean r_base > 1.5 x random-policy baseline
+    # Under mode "rc", 1 runs the curriculum and 0 the baseline (w = w_target from step 0),
+    # so that ``curriculum=[rc,none]`` trains both in one vmapped program. Set from the
+    # ``curriculum`` key, not a key of its own; mode "none" is the baseline whatever it holds.
+    rc: float = 1.0
 
 
 @struct.dataclass
@@ -105,14 +109,19 @@ def _f32(x) -> jax.Array:
     return jnp.asarray(x, jnp.float32)
 
 
+def is_baseline(cfg: CurriculumConfig, params: CurriculumParams) -> jax.Array | bool:
+    """Whether this run is the baseline: mode "none" (static), or ``params.rc == 0``."""
+    return True if cfg.mode == "none" else _f32(params.rc) < 0.5
+
+
 def init(cfg: CurriculumConfig, params: CurriculumParams) -> CurriculumState:
-    """Phase 0 with ``w = 0``; mode "none" starts in phase 1 at ``w_target`` (t_switch 0)."""
-    none = cfg.mode == "none"
+    """Phase 0 with ``w = 0``; the baseline starts in phase 1 at ``w_target`` (t_switch 0)."""
+    none = is_baseline(cfg, params)
     w_target = _f32(params.w_target)
     return CurriculumState(
-        phase=jnp.int32(1 if none else 0),
-        t_switch=jnp.int32(0 if none else -1),
-        w=w_target if none else jnp.zeros_like(w_target),
+        phase=jnp.where(none, 1, 0).astype(jnp.int32),
+        t_switch=jnp.where(none, 0, -1).astype(jnp.int32),
+        w=jnp.where(none, w_target, jnp.zeros_like(w_target)),
         history=jnp.zeros(cfg.history_len, jnp.float32),
         count=jnp.int32(0),
         streak=jnp.int32(0),
@@ -152,7 +161,8 @@ def weight(cfg: CurriculumConfig, params: CurriculumParams, state: CurriculumSta
         return w_target
     dt = jnp.asarray(step, jnp.int32) - state.t_switch
     alpha = anneal_factor(cfg.schedule, dt, params.anneal_steps)
-    return jnp.where(state.phase == 1, alpha * w_target, 0.0)
+    w = jnp.where(state.phase == 1, alpha * w_target, 0.0)
+    return jnp.where(is_baseline(cfg, params), w_target, w)
 
 
 def rolling_mean(history: jax.Array, window: int) -> jax.Array:
@@ -321,8 +331,9 @@ def update(cfg, params, state, *, step, r_base_mean, actor_fit_loss,
     """
     step = jnp.asarray(step, jnp.int32)
     recorded = state.replace(history=_push(state.history, r_base_mean), count=state.count + 1)
+    baseline = recorded.replace(w=_f32(params.w_target))
     if cfg.mode == "none":
-        return recorded.replace(w=_f32(params.w_target))
+        return baseline
     if can_switch:
         fires, streak = check_switch(
             cfg, params, state, step=step, r_base_mean=r_base_mean,
@@ -336,4 +347,6 @@ def update(cfg, params, state, *, step, r_base_mean, actor_fit_loss,
         t_switch=jnp.where(now, step, state.t_switch).astype(jnp.int32),
         streak=jnp.where(phase0, streak, state.streak),  # frozen once switched (for logging)
     )
-    return new.replace(w=weight(cfg, params, new, step))
+    new = new.replace(w=weight(cfg, params, new, step))
+    none = is_baseline(cfg, params)
+    return jax.tree.map(lambda b, c: jnp.where(none, b, c), baseline, new)

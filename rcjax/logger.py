@@ -8,9 +8,9 @@ import os
 
 import numpy as np
 
-FIRST_COLUMNS = ["chunk", "step", "run", "seed", "w_target", "w", "phase", "t_switch",
-                 "r_base", "r_aux", "r_w_target", "episode_return", "episode_return_base",
-                 "success_rate"]
+FIRST_COLUMNS = ["chunk", "step", "run", "seed", "w_target", "curriculum", "w", "phase",
+                 "t_switch", "r_base", "r_aux", "r_w_target", "episode_return",
+                 "episode_return_base", "success_rate"]
 
 
 class MetricsLog:

@@ -208,14 +208,16 @@ def _update_bar(bar, steps: int, m: dict) -> None:
 def summary(exp: Experiment, history: dict, last_steps: int = 50_000) -> str:
     """Per run: the mean over the last ``last_steps`` steps (the paper's result)."""
     n = max(1, min(len(history["r_base"]), math.ceil(last_steps / exp.train.chunk_steps)))
+    mode = exp.settings["curriculum"]
     lines = [f"{'run':>4} {'seed':>4} {'w_target':>8} {'r_base':>8} {'r_w_target':>10} "
-             f"{'phase':>5} {'t_switch':>9}"]
+             f"{'phase':>5} {'t_switch':>9} {'curriculum':>10}"]
     for i, run in enumerate(exp.runs):
         lines.append(
             f"{i:>4} {run['seed']:>4} {run['w_target']:>8.3f} "
             f"{history['r_base'][-n:, i].mean():>8.4f} "
             f"{history['r_w_target'][-n:, i].mean():>10.4f} "
-            f"{int(history['phase'][-1, i]):>5} {int(history['t_switch'][-1, i]):>9}"
+            f"{int(history['phase'][-1, i]):>5} {int(history['t_switch'][-1, i]):>9} "
+            f"{run.get('curriculum', mode):>10}"
         )
     return "\n".join(lines)
 

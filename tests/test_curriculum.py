@@ -478,3 +478,20 @@ def test_config_validation(kwargs, message):
 def test_anneal_factor_rejects_unknown_schedule():
     with pytest.raises(ValueError, match="^schedule='exp' is not allowed"):
         rc.anneal_factor("exp", 0.0, 1.0)
+
+
+def test_a_run_whose_rc_leaf_is_0_follows_mode_none_step_for_step():
+    """``curriculum=[rc,none]`` runs the baseline in the "rc" program with ``rc = 0``."""
+    params = rc.CurriculumParams(w_target=0.3, t_fixed=0.0, rc=0.0)
+    joint, none = rc.CurriculumConfig(switch="fixed"), rc.CurriculumConfig(mode="none")
+    a, b = rc.init(joint, params), rc.init(none, params)
+    chex.assert_trees_all_equal(a, b)
+    for chunk, r in enumerate(np.random.default_rng(0).normal(size=6), start=1):
+        a = rc.update(joint, params, a, step=1000 * chunk, r_base_mean=r, actor_fit_loss=0.0)
+        b = rc.update(none, params, b, step=1000 * chunk, r_base_mean=r, actor_fit_loss=0.0)
+        chex.assert_trees_all_equal(a, b)
+        assert float(rc.weight(joint, params, a, 1000 * chunk)) == pytest.approx(0.3)
+    # The same config with rc = 1 switches at once (t_fixed 0) and anneals from 0.
+    on = rc.update(joint, params.replace(rc=1.0), rc.init(joint, params.replace(rc=1.0)),
+                   step=1000, r_base_mean=0.0, actor_fit_loss=0.0)
+    assert int(on.phase) == 1 and int(on.t_switch) == 1000 and float(on.w) == 0.0

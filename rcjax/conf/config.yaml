@@ -5,7 +5,7 @@
 
 env: walker-run            # see `envs.names()`
 algo: sac                  # sac | td3
-curriculum: rc             # rc (two-stage) | none (baseline: w = w_target from step 0)
+curriculum: rc             # rc (two-stage) | none (baseline: w = w_target from step 0) | [rc,none] (both, side by side in one program)
 switch: convergence        # fixed | actor_fit | base_reward | convergence
 anneal: linear             # step | linear | cosine
 anneal_steps: 200000       # T_ann, env steps
