@@ -24,7 +24,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check rcjax envs experiments tests
 
 bench: $(STAMP)
-	$(BIN)/python -m experiments.bench_suite $(ARGS)
+	$(BIN)/python -m experiments.bench.bench_suite $(ARGS)
 
 clean:
 	rm -rf $(VENV) runs

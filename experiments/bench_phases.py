@@ -36,7 +36,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
-from experiments import bench_agent_steps, bench_envs, report
+from experiments.bench import bench_agent_steps, bench_envs, records
 from rcjax import buffer as rb
 from rcjax import trainer
 
@@ -166,10 +166,10 @@ def main() -> None:
         for n in args.runs:
             for every in args.reset_every:
                 for dtype in args.matmul_dtype:
-                    report.record(results, measure(
+                    records.record(results, measure(
                         env_name, n, args.repeats, args.buffer_capacity, args.physics,
                         reset_every=every, matmul_dtype=dtype), args.out)
-    print("\n" + report.table(results, [
+    print("\n" + records.table(results, [
         ("env", -18, "env", ""), ("N", 4, "runs", "d"), ("env ms", 9, "env_ms_per_step", ".3f"),
         ("reset ms", 9, "reset_ms_per_refill", ".1f"), ("every", 6, "reset_every", "d"),
         ("dtype", -9, "matmul_dtype", ""),

@@ -14,7 +14,7 @@ For each task and setting, against dm_control (MuJoCo C, float64):
   episode-to-episode spread.
 * **speed** (optional, ``--speed-batch``): env steps/s of a vmapped random
   rollout at that batch (time it on an idle machine; the GPU table comes from
-  ``experiments.bench_envs --physics faithful fast``).
+  ``experiments.bench.bench_envs --physics faithful fast``).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from dm_control import suite
 
 import envs
 from envs.dmc.base import PHYSICS
-from experiments import report
+from experiments.bench import records
 
 
 def _flat_reward(ts) -> float:
@@ -155,8 +155,8 @@ def main() -> None:
     args = p.parse_args()
     rows = []
     for name in args.env:
-        report.record(rows, compare(name, args.episodes, args.resets, args.horizon,
-                                    args.speed_batch), args.out)
+        records.record(rows, compare(name, args.episodes, args.resets, args.horizon,
+                                     args.speed_batch), args.out)
     print(f"\n{'env':<20}{'setting':<10}{'qpos err @10':>13}{'@100':>10}{'r err':>9}"
           f"{'return mean':>13}{'sd':>8}{'steps/s':>9}")
     for row in rows:

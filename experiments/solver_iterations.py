@@ -31,7 +31,7 @@ import jax
 import numpy as np
 
 import envs
-from experiments.bench_envs import build
+from experiments.bench.bench_envs import build
 from rcjax import sac
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from experiments import bench_brax_sac as bb
+from experiments.bench import bench_brax_sac as bb
 
 
 def test_device_put_replicated_shim_layout():

@@ -6,7 +6,8 @@ import chex
 import jax
 import pytest
 
-from experiments import bench_agent_steps, bench_phases
+from experiments import bench_phases
+from experiments.bench import bench_agent_steps
 from rcjax import trainer
 
 

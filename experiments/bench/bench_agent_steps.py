@@ -2,8 +2,8 @@
 one gradient step), at the paper's protocol: one env per run, batch 128,
 replay ratio 1, 2 x 256 MLPs, 1000-step chunks.
 
-    python -m experiments.bench_agent_steps --env walker-run --runs 1 8 32
-    python -m experiments.bench_agent_steps --physics mujoco fast   # both, same process
+    python -m experiments.bench.bench_agent_steps --env walker-run --runs 1 8 32
+    python -m experiments.bench.bench_agent_steps --physics mujoco fast   # both, same process
 
 Compile time is reported apart from the steady state (the timed chunks run
 after one warm-up call). ``device_peak_gib`` is the process's peak so far
@@ -21,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 import jax
 
 import envs
-from experiments import report
+from experiments.bench import records
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
 from rcjax.trainer import Runner
@@ -127,8 +127,8 @@ def main() -> None:
                                 args.chunks_per_call, physics, dtype)
                     r["device"] = getattr(device, "device_kind", device.platform)
                     r["jax"] = jax.__version__
-                    report.record(results, r, args.out)
-    print("\n" + report.table(results, [
+                    records.record(results, r, args.out)
+    print("\n" + records.table(results, [
         ("env", -18, "env", ""), ("physics", -8, "physics", ""), ("algo", -5, "algo", ""),
         ("N", 4, "runs", "d"),
         ("batch", 6, "batch_size", "d"), ("dtype", -9, "matmul_dtype", ""),

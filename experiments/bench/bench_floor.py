@@ -1,6 +1,6 @@
 """The compute floor of an agent-step: FLOPs over the measured matmul rate.
 
-    python -m experiments.bench_floor --env walker-run mobile-robot
+    python -m experiments.bench.bench_floor --env walker-run mobile-robot
 
 FLOPs come from XLA's own cost analysis of the compiled programs (one
 gradient step at the protocol's batch, one policy action, one env step); the

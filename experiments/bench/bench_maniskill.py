@@ -1,6 +1,6 @@
 """Env steps/s of the ManiSkill3 bridge against ManiSkill stepped directly (CPU).
 
-    python -m experiments.bench_maniskill --env PickCubeMO-v1 --batch 1 4 --steps 500
+    python -m experiments.bench.bench_maniskill --env PickCubeMO-v1 --batch 1 4 --steps 500
 
 Three ways to take the same random-action steps, per (task, batch):
 

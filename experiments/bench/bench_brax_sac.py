@@ -1,9 +1,9 @@
 """The peer for issue 6: ``brax.training.agents.sac`` on our own environments,
-at the agent-steps protocol of ``experiments.bench_agent_steps`` as far as
+at the agent-steps protocol of ``experiments.bench.bench_agent_steps`` as far as
 Brax lets it (one env, batch 128, one gradient step per env step, 2 x 256
 MLPs, 1M buffer, gamma 0.99, Polyak 0.005, lr 3e-4).
 
-    python -m experiments.bench_brax_sac --env walker-run --steps 20000
+    python -m experiments.bench.bench_brax_sac --env walker-run --steps 20000
 
 Prints one JSON line per measurement. An agent-step is one env step plus one
 gradient step. Brax's ``sac.train`` runs one environment per call, so

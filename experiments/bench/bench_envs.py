@@ -1,8 +1,8 @@
 """Env steps/s of each environment at several batch sizes (random actions).
 
-    python -m experiments.bench_envs --env walker-run pendulum-swingup --batch 1 32 256 4096
-    python -m experiments.bench_envs --physics mujoco fast        # MuJoCo C against MJX
-    python -m experiments.bench_envs --env walker-run --line-search scan early_exit
+    python -m experiments.bench.bench_envs --env walker-run pendulum-swingup --batch 1 32 256 4096
+    python -m experiments.bench.bench_envs --physics mujoco fast        # MuJoCo C against MJX
+    python -m experiments.bench.bench_envs --env walker-run --line-search scan early_exit
 
 The timed loop is one jitted ``lax.scan`` of ``--steps`` vmapped steps. The
 (env, batch) programs are traced one by one and compiled ahead of time in waves
@@ -21,7 +21,7 @@ import jax
 import envs
 from envs.dmc.base import PHYSICS
 from envs.dmc.line_search import LOOPS
-from experiments import report
+from experiments.bench import records
 
 
 def uniform_actions(obs: jax.Array, key: jax.Array, action_size: int) -> jax.Array:
@@ -94,7 +94,7 @@ def measure(name: str, batch: int, steps: int, built=None, physics: str | None =
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    # ManiSkill3 steps on the host (experiments.bench_maniskill times it).
+    # ManiSkill3 steps on the host (experiments.bench.bench_maniskill times it).
     p.add_argument("--env", nargs="+",
                    default=[n for n in envs.names() if envs.family(n) != "maniskill"])
     p.add_argument("--batch", type=int, nargs="+", default=[1, 32, 256, 4096])
@@ -133,9 +133,9 @@ def main() -> None:
         for (name, b, ph, ls), bt in zip(wave, built):
             r = measure(name, b, args.steps, bt, ph, ls)
             r["device"] = getattr(device, "device_kind", device.platform)
-            report.record(results, r, args.out)
+            records.record(results, r, args.out)
         del built  # free the wave's device states before the next
-    print("\n" + report.table(results, [
+    print("\n" + records.table(results, [
         ("env", -20, "env", ""), ("physics", -10, "physics", ""),
         ("line search", -12, "line_search", ""), ("batch", 7, "batch", "d"),
         ("compile s", 10, "compile_s", ".1f"), ("env-steps/s", 14, "env_steps_per_s", ".0f"),

@@ -1,13 +1,14 @@
-"""`make bench`: rcjax against Brax SAC in one process, with the compute floor.
+r"""`make bench`: rcjax against Brax SAC in one process, with the compute floor.
 
-    python -m experiments.bench_suite --env walker-run cheetah-run mobile-robot --runs 1 8 32 64
+    python -m experiments.bench.bench_suite --env walker-run cheetah-run mobile-robot \
+        --runs 1 8 32 64
 
 For each env: aggregate agent-steps/s of N vmapped rcjax runs (paper protocol:
 one env per run, batch 128, replay ratio 1, 2 x 256 MLPs), Brax 0.14.2's SAC on
-the same env and protocol (``experiments.bench_brax_sac``; one run, since Brax
+the same env and protocol (``experiments.bench.bench_brax_sac``; one run, since Brax
 cannot vmap runs: its aggregate for N runs made one after another is its
 single-run figure), and the floor: XLA's FLOPs per agent-step over a measured
-matmul rate (``experiments.bench_floor``). Compile time is reported apart from
+matmul rate (``experiments.bench.bench_floor``). Compile time is reported apart from
 the steady state. Writes every measurement as JSON lines to ``--out``.
 """
 
@@ -19,7 +20,7 @@ import json
 import jax
 
 import envs
-from experiments import bench_agent_steps, bench_floor, report
+from experiments.bench import bench_agent_steps, bench_floor, records
 from rcjax.defaults import flat_defaults
 
 
@@ -51,7 +52,7 @@ def main() -> None:
                 f.write(json.dumps(r) + "\n")
 
     def brax(env_name):
-        from experiments.bench_brax_sac import measure_brax
+        from experiments.bench.bench_brax_sac import measure_brax
 
         dmc = envs.family(env_name) == "dmc"
         r = measure_brax(env_name, args.brax_steps,
@@ -82,7 +83,7 @@ def print_table(results: list[dict]) -> None:
         fl = floors.get(r["env"])
         return 100 * r["agent_steps_per_s"] / fl["floor_agent_steps_per_s"] if fl else None
 
-    print("\n" + report.table([r for r in results if r["kind"] != "floor"], [
+    print("\n" + records.table([r for r in results if r["kind"] != "floor"], [
         ("env", -18, "env", ""), ("trainer", -8, "kind", ""), ("N", 4, "runs", "d"),
         ("compile s", 10, "compile_s", ".1f"), ("agent-steps/s", 14, "agent_steps_per_s", ".0f"),
         ("per run", 9, "agent_steps_per_s_per_run", ".0f"), ("x brax", 7, speedup, ".1f"),

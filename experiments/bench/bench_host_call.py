@@ -1,7 +1,7 @@
 """Where a ``physics=mujoco`` env step's time goes: the host's rows against the
 callback that carries them.
 
-    python -m experiments.bench_host_call --env walker-run cheetah-run --batch 1 8 64
+    python -m experiments.bench.bench_host_call --env walker-run cheetah-run --batch 1 8 64
 
 Per (env, batch), microseconds per env step (one host call for the batch):
 
@@ -28,7 +28,7 @@ import numpy as np
 
 import envs
 from envs import host
-from experiments import report
+from experiments.bench import records
 
 
 def _per_step(fn, *args, steps: int) -> float:
@@ -93,9 +93,9 @@ def main() -> None:
     kind = getattr(device, "device_kind", device.platform)
     results = []
     for name, b in itertools.product(args.env, args.batch):
-        report.record(results, {**measure(name, b, args.steps, args.workers), "device": kind},
-                      args.out)
-    print("\n" + report.table(results, [
+        records.record(results, {**measure(name, b, args.steps, args.workers), "device": kind},
+                       args.out)
+    print("\n" + records.table(results, [
         ("env", -18, "env", ""), ("batch", 6, "batch", "d"), ("workers", 8, "workers", "d"),
         ("step us", 9, "step_us", ".0f"), ("host us", 9, "host_us", ".0f"),
         ("empty us", 9, "empty_us", ".0f"), ("rest us", 8, "rest_us", ".0f"),
