@@ -1,4 +1,4 @@
-"""experiments.bench_phases times the trainer's own work: its reset, collect
+"""experiments.diagnostics.bench_phases times the trainer's own work: its reset, collect
 and learn phases, run one after the other, give the chunk's pool, buffer and
 agent."""
 
@@ -6,8 +6,8 @@ import chex
 import jax
 import pytest
 
-from experiments import bench_phases
 from experiments.bench import bench_agent_steps
+from experiments.diagnostics import bench_phases
 from rcjax import trainer
 
 

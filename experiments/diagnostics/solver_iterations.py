@@ -1,7 +1,9 @@
-"""How many iterations MJX's constraint solver and its line search take (issue 6).
+r"""How many iterations MJX's constraint solver and its line search take (issue 6).
 
-    python -m experiments.solver_iterations --env walker-run cheetah-run --batch 1 8 64 --steps 100
-    python -m experiments.solver_iterations --env walker-run --batch 1 64 --actions uniform policy
+    python -m experiments.diagnostics.solver_iterations --env walker-run cheetah-run \
+        --batch 1 8 64 --steps 100
+    python -m experiments.diagnostics.solver_iterations --env walker-run --batch 1 64 \
+        --actions uniform policy
 
 Under ``vmap`` a loop runs until its slowest member has converged, so a
 batch of B envs pays ``max_b`` iterations where one env pays its own; MJX's

@@ -1,7 +1,8 @@
-"""What ``physics=fast`` changes against ``physics=faithful`` (issue 3), per task.
+r"""What ``physics=fast`` changes against ``physics=faithful`` (issue 3), per task.
 
-    python -m experiments.compare_physics --out experiments/results/physics.json  # all 12
-    python -m experiments.compare_physics --env walker-run --episodes 16 --resets 8
+    python -m experiments.diagnostics.compare_physics \
+        --out experiments/diagnostics/results/physics.json  # all 12
+    python -m experiments.diagnostics.compare_physics --env walker-run --episodes 16 --resets 8
 
 For each task and setting, against dm_control (MuJoCo C, float64):
 

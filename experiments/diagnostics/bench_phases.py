@@ -1,7 +1,7 @@
 """Where an agent-step's time goes for N vmapped runs (issue 6): a training
 chunk's phases, timed apart.
 
-    python -m experiments.bench_phases --env walker-run --runs 1 8 64
+    python -m experiments.diagnostics.bench_phases --env walker-run --runs 1 8 64
 
 A chunk (``rcjax.trainer.chunk``) collects ``chunk_steps`` env steps (policy,
 env step, auto-reset, buffer insert) and then makes ``grad_steps`` updates

@@ -1,6 +1,6 @@
 """Where one rcjax run loses to Brax's SAC on a 2-core CPU (issue 6): the update, timed alone.
 
-    python -m experiments.bench_update_order --obs 3 --act 1 --updates 1000 --repeats 5
+    python -m experiments.diagnostics.bench_update_order --obs 3 --act 1 --updates 1000 --repeats 5
 
 rcjax's SAC update (``rcjax.sac.update``) trains the actor on the critic it
 has just updated, as SB3 and CleanRL do; Brax's ``sgd_step`` trains the actor
