@@ -85,7 +85,7 @@ __all__ = ["AUX_FORMULATIONS", "DMCData", "DMCEnv", "LINE_SEARCH", "PHYSICS", "t
 # dm_control's XML (Newton, 100-200 iterations, 50 line-search iterations,
 # tolerances 1e-8 / 0.01); "fast" caps the line search at 6 iterations
 # (Newton still stops at its tolerance). Its effect on speed, dynamics and
-# returns is measured in docs/dmc.md (experiments/compare_physics.py):
+# returns is measured in docs/dmc.md (experiments/diagnostics/compare_physics.py):
 # capping Newton's iterations to 4 instead changes walker's trajectories,
 # the line search at 6 does not.
 PHYSICS = {

@@ -6,7 +6,7 @@ turns into a no-op once the search has converged (a scan so that the solver
 stays reverse-differentiable). Under ``vmap``, as everywhere in rcjax, the
 ``cond`` becomes a ``select``: every one of the ``ls_iterations`` bodies is
 computed, converged or not. A walker-run search converges after 3.8 of its
-50 iterations on average (``experiments/solver_iterations.py``), so with
+50 iterations on average (``experiments/diagnostics/solver_iterations.py``), so with
 dm_control's settings almost all of that work is thrown away.
 
 :func:`early_exit` is a ``lax.while_loop`` that stops when the search has
