@@ -1,4 +1,4 @@
-"""experiments.reproduce: the paper's experiments as configs, their runner and
+"""experiments.paper.reproduce: the paper's experiments as configs, their runner and
 their report (SPEC sections 2 and 7)."""
 
 import csv
@@ -10,7 +10,7 @@ import yaml
 from scipy.signal import savgol_filter
 
 import envs
-from experiments import reproduce
+from experiments.paper import reproduce
 from rcjax.config import ConfigError, resolve
 
 EXPERIMENTS = reproduce.names()

@@ -1,11 +1,11 @@
-"""experiments.summarize: per-window means of a run's metrics.csv, read as
+"""experiments.paper.summarize: per-window means of a run's metrics.csv, read as
 rcjax's own logger writes it."""
 
 import sys
 
 import numpy as np
 
-from experiments import summarize
+from experiments.paper import summarize
 from rcjax.logger import MetricsLog
 
 

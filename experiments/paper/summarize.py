@@ -1,6 +1,6 @@
 """Print mean r_base per run over consecutive windows of a run's metrics.csv.
 
-    python -m experiments.summarize runs/pendulum-swingup/xxx/metrics.csv --window 50000
+    python -m experiments.paper.summarize runs/pendulum-swingup/xxx/metrics.csv --window 50000
 
 One line per run: seed, w_target, phase reached and the mean r_base of each
 window of ``--window`` env steps (the paper's "last 50k steps" figure is the

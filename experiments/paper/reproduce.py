@@ -1,11 +1,11 @@
 """Run one of the paper's figures or tables, then report it (SPEC section 7).
 
-    python -m experiments.reproduce list
-    python -m experiments.reproduce run fig_resets --dry-run
-    python -m experiments.reproduce run fig_resets --set total_steps=200000   # shortened
-    python -m experiments.reproduce report fig_resets
+    python -m experiments.paper.reproduce list
+    python -m experiments.paper.reproduce run fig_resets --dry-run
+    python -m experiments.paper.reproduce run fig_resets --set total_steps=200000   # shortened
+    python -m experiments.paper.reproduce report fig_resets
 
-Each experiment is a YAML file in ``experiments/paper/``: the envs, the jobs
+Each experiment is a YAML file in ``experiments/paper/configs/``: the envs, the jobs
 (one static choice each: algorithm, curriculum, switch, ...) and the overrides
 they share. ``run`` trains every (env, job) as one ``python -m rcjax.train``
 program (its seeds and ``w_target`` values vmapped inside), in
@@ -37,7 +37,7 @@ from rcjax.config import ConfigError, check_keys
 from rcjax.logger import read_history
 from rcjax.train import RESUMABLE
 
-PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper")
+PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
 # The average reward at a fixed weight, from the logged terms:
 # r_w = (1 - w) r_base + w r_aux (the paper's eq. reward_cr; fig. ms_weights uses w = 0.5).
 _FIXED_W = re.compile(r"^r_w=([0-9.]+)$")
@@ -316,7 +316,7 @@ def report(exp: Experiment, root: str) -> str:
     groups, missing = collect(exp, root)
     if not groups:
         raise ReproduceError(f"no run of {exp.name} under {root} has metrics yet "
-                             f"(python -m experiments.reproduce run {exp.name})")
+                             f"(python -m experiments.paper.reproduce run {exp.name})")
     out_dir = os.path.join(root, exp.name)
     totals = sorted({g["total"] for g in groups.values()})
     seeds = sorted({len(g["final"][exp.metrics[0]]) for g in groups.values()})
