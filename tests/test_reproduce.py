@@ -67,6 +67,24 @@ def test_overrides_are_applied_in_order_and_dirs_are_safe_names(tmp_path):
         os.path.join("r", "fig_resets", "finger-spin", "RC-SAC_reset_buffer")
 
 
+def test_jobs_that_differ_only_in_their_curriculum_are_one_program():
+    exp = reproduce.load("fig_rc_improve")
+    assert [(p.label, p.jobs) for p in exp.programs()] == [
+        ("SAC+RC-SAC", {"none": "SAC", "rc": "RC-SAC"}),
+        ("TD3+RC-TD3", {"none": "TD3", "rc": "RC-TD3"})]
+    assert exp.program_overrides("walker-run", exp.programs()[1], ["total_steps=1000"]) == [
+        "env=walker-run", "seeds=3", "aux_formulation=normalized", "algo=td3",
+        "total_steps=1000", "curriculum=[none,rc]"]
+    resets = reproduce.load("fig_resets")
+    assert [p.label for p in resets.programs()] == [
+        "RC-SAC+SAC", "RC-SAC reset buffer", "RC-SAC reset networks"]
+    assert resets.run_dir("r", "finger-spin", "RC-SAC+SAC") == \
+        os.path.join("r", "fig_resets", "finger-spin", "RC-SAC+SAC")
+    # A job that names no curriculum (the switch variants) is a program of its own.
+    switch = reproduce.load("fig_switch")
+    assert [p.label for p in switch.programs()] == list(switch.jobs)
+
+
 def test_an_unknown_experiment_fails_in_one_line(capsys):
     assert reproduce.main(["run", "fig_nope", "--dry-run"]) == 2
     err = capsys.readouterr().err.strip()
@@ -176,3 +194,26 @@ def test_a_partial_experiment_reports_what_has_run_and_names_the_rest(tmp_path):
     assert "Not run yet (1, left out): cheetah-run/A." in text
     assert "**Shortened**: runs of 1,000 steps or fewer are averaged over the whole run" in text
     assert "| walker-run | 2.000 ± 0.000 |" in text
+
+
+def test_a_joint_program_trains_both_jobs_and_the_report_splits_them(tmp_path):
+    exp = reproduce.Experiment(
+        name="joint", title="Joint", envs=("probe-action",),
+        jobs={"SAC": ("curriculum=none",), "RC-SAC": ("curriculum=rc",)},
+        common=("seeds=2", "switch=fixed", "t_fixed=300", *TINY), smooth=5, last_steps=200)
+    root = str(tmp_path)
+    assert [p.label for p in exp.programs()] == ["SAC+RC-SAC"]
+    assert reproduce.run(exp, root, ["total_steps=500"]) == 0
+    run_dir = exp.run_dir(root, "probe-action", "SAC+RC-SAC")
+    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {(r["seed"], r["curriculum"]) for r in rows} == {
+        ("0", "none"), ("0", "rc"), ("1", "none"), ("1", "rc")}
+    text = open(reproduce.report(exp, root)).read()
+    cells = []
+    for mode in ("none", "rc"):  # the report's columns: SAC, then RC-SAC
+        finals = [np.mean([float(r["r_base"]) for r in rows if r["seed"] == s
+                           and r["curriculum"] == mode and int(r["step"]) > 300])
+                  for s in ("0", "1")]
+        cells.append(f"{np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}")
+    assert f"| probe-action | {cells[0]} | {cells[1]} |" in text

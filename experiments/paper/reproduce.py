@@ -10,7 +10,9 @@ Each experiment is a YAML file in ``experiments/paper/configs/``: the envs, the 
 they share. ``run`` trains every (env, job) as one ``python -m rcjax.train``
 program (its seeds and ``w_target`` values vmapped inside), in
 ``<root>/<experiment>/<env>/<job>/``; a finished job is skipped and an
-interrupted one resumed, so ``run`` may simply be started again.
+interrupted one resumed, so ``run`` may simply be started again. Jobs that
+differ only in their curriculum (SAC and RC-SAC) are one program,
+``curriculum=[none,rc]``, in ``<env>/SAC+RC-SAC/``: one compile trains both.
 
 ``report`` reads those run directories and writes ``report.md`` (per run the
 mean of each metric over its last 50k training steps, then mean ± std over
@@ -21,6 +23,7 @@ seeds, Savitzky-Golay smoothed as the paper's figures, ± std shaded).
 from __future__ import annotations
 
 import argparse
+import csv
 import glob
 import os
 import re
@@ -69,7 +72,49 @@ class Experiment:
 
     def run_dir(self, root: str, env: str, job: str) -> str:
         """``<root>/<experiment>/<env>/<job>``, the job's label made a safe name."""
-        return os.path.join(root, self.name, env, re.sub(r"[^A-Za-z0-9_.-]+", "_", job))
+        return os.path.join(root, self.name, env, re.sub(r"[^A-Za-z0-9_.+-]+", "_", job))
+
+    def programs(self) -> list[Program]:
+        """The programs that train the jobs. Jobs whose overrides differ only in
+        their ``curriculum=`` (SAC and RC-SAC, say) share one program,
+        ``curriculum=[...]``, whose runs are paired by seed; its label joins
+        theirs with ``+``. Every other job is a program of its own."""
+        groups: dict[tuple, list[str]] = {}
+        for job, args in self.jobs.items():
+            rest = tuple(a for a in args if not a.startswith("curriculum="))
+            groups.setdefault(rest if _mode(args) else ("job", job), []).append(job)
+        out = []
+        for jobs in groups.values():
+            modes = [_mode(self.jobs[j]) for j in jobs]
+            if len(jobs) > 1 and len(set(modes)) == len(modes):
+                out.append(Program("+".join(jobs), dict(zip(modes, jobs))))
+            else:
+                out += [Program(j, {_mode(self.jobs[j]): j}) for j in jobs]
+        return out
+
+    def program_overrides(self, env: str, program: Program, extra=()) -> list[str]:
+        """The ``rcjax.train`` arguments of one program (later ones win)."""
+        first = next(iter(program.jobs.values()))
+        args = self.overrides(env, first, extra)
+        if len(program.jobs) == 1:
+            return args
+        return ([a for a in args if not a.startswith("curriculum=")]
+                + [f"curriculum=[{','.join(program.jobs)}]"])
+
+
+@dataclass(frozen=True)
+class Program:
+    """One ``rcjax.train`` program of an experiment: its label and, per curriculum
+    mode it trains, the job (column of the report) whose runs those are."""
+
+    label: str
+    jobs: dict  # curriculum mode (None: the config's) -> job label
+
+
+def _mode(args) -> str | None:
+    """The curriculum a job's overrides set (the last ``curriculum=``), or None."""
+    modes = [a.split("=", 1)[1] for a in args if a.startswith("curriculum=")]
+    return modes[-1] if modes else None
 
 
 def names() -> list[str]:
@@ -133,10 +178,11 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
     may be lengthened)."""
     out = []
     for env in exp.envs:
-        for job in exp.jobs:
-            run_dir = exp.run_dir(root, env, job)
+        for program in exp.programs():
+            run_dir = exp.run_dir(root, env, program.label)
             if not os.path.exists(os.path.join(run_dir, "config.yaml")):
-                out.append((run_dir, [*exp.overrides(env, job, extra), f"run_dir={run_dir}"]))
+                out.append((run_dir, [*exp.program_overrides(env, program, extra),
+                                      f"run_dir={run_dir}"]))
                 continue
             resume = [f"resume={run_dir}", *filter(_resumable, extra)]
             total = next((int(a.split("=", 1)[1]) for a in resume if a.startswith("total_steps=")),
@@ -194,9 +240,25 @@ def read_runs(run_dir: str, metrics) -> dict[int, dict]:
         return h[name]
 
     values = {m: metric(m) for m in metrics}
+    modes = _run_modes(run_dir)
     return {i: {"seed": int(h["seed"][0, i]), "w_target": float(h["w_target"][0, i]),
+                "curriculum": modes.get(i),
                 "step": h["step"][:, i].astype(int), **{m: v[:, i] for m, v in values.items()}}
             for i in range(h["run"].shape[1])}
+
+
+def _run_modes(run_dir: str) -> dict[int, str]:
+    """run index -> its ``curriculum`` where the program swept it (a text column)."""
+    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
+        rows = csv.DictReader(f)
+        if "curriculum" not in (rows.fieldnames or ()):
+            return {}
+        modes = {}
+        for r in rows:
+            if int(r["run"]) in modes:
+                break  # the first chunk names every run
+            modes[int(r["run"])] = r["curriculum"]
+    return modes
 
 
 def final_value(step: np.ndarray, values: np.ndarray, last_steps: int) -> float:
@@ -227,12 +289,14 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
     and the run directories with no metrics yet."""
     groups, missing = {}, []
     for env in exp.envs:
-        for job in exp.jobs:
-            run_dir = exp.run_dir(root, env, job)
+        for program in exp.programs():
+            run_dir = exp.run_dir(root, env, program.label)
             if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
                 missing.append(run_dir)
                 continue
             for one in read_runs(run_dir, exp.metrics).values():
+                job = (program.jobs[one["curriculum"]] if len(program.jobs) > 1
+                       else next(iter(program.jobs.values())))
                 g = groups.setdefault((env, job, one["w_target"]),
                                       {"final": defaultdict(list), "curves": defaultdict(list),
                                        "step": one["step"], "total": int(one["step"][-1])})
