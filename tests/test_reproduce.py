@@ -10,7 +10,7 @@ import yaml
 from scipy.signal import savgol_filter
 
 import envs
-from experiments.paper import reproduce
+from experiments.paper import estimate, reproduce
 from rcjax.config import ConfigError, resolve
 
 EXPERIMENTS = reproduce.names()
@@ -217,3 +217,55 @@ def test_a_joint_program_trains_both_jobs_and_the_report_splits_them(tmp_path):
                   for s in ("0", "1")]
         cells.append(f"{np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}")
     assert f"| probe-action | {cells[0]} | {cells[1]} |" in text
+
+
+def test_jobs_run_programs_side_by_side_with_the_same_results(tmp_path, capsys):
+    exp = reproduce.Experiment(
+        name="two", title="Two", envs=("probe-action",),
+        jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)}, common=TINY)
+    root = str(tmp_path / "together")
+    assert reproduce.run(exp, root, ["total_steps=300"], jobs=2) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("2 program(s) to run, 2 at a time, on cpu.")
+    alone = reproduce.Experiment(name="two", title="Two", envs=("probe-action",),
+                                 jobs={"B": ("w_target=0.5",)}, common=TINY)
+    assert reproduce.run(alone, str(tmp_path / "alone"), ["total_steps=300"]) == 0
+    for job in ("A", "B"):
+        run_dir = exp.run_dir(root, "probe-action", job)
+        assert f"finished: {run_dir}" in out
+        assert os.path.getsize(os.path.join(run_dir, "train.log")) > 0
+        assert reproduce._last_step(run_dir) == 300
+    same = [open(os.path.join(exp.run_dir(r, "probe-action", "B"), "metrics.csv")).read()
+            for r in (root, str(tmp_path / "alone"))]
+    assert same[0] == same[1]
+    with pytest.raises(reproduce.ReproduceError, match="--jobs 0 must be an integer >= 1"):
+        reproduce.run(exp, root, jobs=0)
+
+
+def test_the_estimate_interpolates_the_measured_rates_log_log():
+    """Hand-computed: 1 run at 100 agent-steps/s, 4 runs at 400 (aggregate);
+    2 runs: exp(mean(log 100, log 400)) = 200/s, so 2 x 1000 steps take 10 s
+    plus the larger compile (3 s)."""
+    rates = [estimate.Rate("card", "walker-run", "mujoco", 1, 100.0, 2.0),
+             estimate.Rate("card", "walker-run", "mujoco", 4, 400.0, 3.0),
+             estimate.Rate("card", "walker-run", "fast", 2, 1.0, 0.0),
+             estimate.Rate("other", "walker-run", "mujoco", 2, 1.0, 0.0)]
+    r = estimate.rate(rates, "card", "walker-run", "mujoco", 2)
+    assert r.agent_steps_per_s == pytest.approx(200.0)
+    assert estimate.program_seconds(r, 2, 1000) == pytest.approx(13.0)
+    # Outside the measured N the nearest end's aggregate rate holds.
+    assert estimate.rate(rates, "card", "walker-run", "mujoco", 16).agent_steps_per_s == 400.0
+    assert estimate.rate(rates, "card", "cheetah-run", "mujoco", 1) is None
+    todo = [("/unused", ["env=walker-run", "seeds=2", "total_steps=1000", "chunk_steps=100",
+                         "prefill_steps=100", "run_dir=/unused"]),
+            ("/unused", ["env=cheetah-run", "total_steps=1000", "chunk_steps=100",
+                         "prefill_steps=100", "run_dir=/unused"])]
+    lines = reproduce.estimate_lines(todo, 2, rates=rates, device="card")
+    assert lines == [
+        "2 program(s) to run, 2 at a time, on card.",
+        "estimated wall time of the 1 with a measured rate: 0 min one after another, "
+        "about 0 min with 2 at a time if they do not slow each other "
+        "(rates: experiments/bench/results)",
+        "no measured rate on card for: cheetah-run (mujoco) x1 "
+        "(python -m experiments.bench.bench_agent_steps adds one)"]
+    assert reproduce._hours(13.0 * 3600) == "13.0 h"

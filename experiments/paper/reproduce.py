@@ -29,6 +29,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 
@@ -36,7 +37,9 @@ import numpy as np
 import yaml
 
 import envs
-from rcjax.config import ConfigError, check_keys
+from experiments.paper import estimate
+from rcjax.config import ConfigError, check_keys, resolve
+from rcjax.defaults import flat_defaults
 from rcjax.logger import read_history
 from rcjax.train import RESUMABLE
 
@@ -191,10 +194,14 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
     return out
 
 
-def run(exp: Experiment, root: str, extra=(), dry_run: bool = False) -> int:
-    """Trains every unfinished program in turn; returns how many failed."""
-    failed = 0
+def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int = 1) -> int:
+    """Trains every unfinished program, ``jobs`` at a time (each its own process;
+    with several, each one's output goes to ``<run_dir>/train.log``), after
+    printing the estimated wall time; returns how many failed."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
     kept = [a for a in extra if not _resumable(a)]
+    todo = []
     for run_dir, args in commands(exp, root, extra):
         if args is None:
             print(f"done already: {run_dir}", flush=True)
@@ -202,12 +209,122 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False) -> int:
         if args[0].startswith("resume=") and kept:
             print(f"resuming {run_dir} with its own config.yaml; not applied: {' '.join(kept)}",
                   file=sys.stderr, flush=True)
-        cmd = [sys.executable, "-m", "rcjax.train", *args]
+        todo.append((run_dir, args + _worker_share(run_dir, args, jobs)))
+    if not todo:
+        return 0
+    for line in estimate_lines(todo, jobs):
+        print(line, flush=True)
+    cmds = [(run_dir, [sys.executable, "-m", "rcjax.train", *args]) for run_dir, args in todo]
+    if dry_run:
+        for _, cmd in cmds:
+            print(" ".join(cmd[1:]), flush=True)
+        return 0
+    env = dict(os.environ)
+    memory = {"XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_MEM_FRACTION"}
+    if jobs > 1 and not memory & set(env):
+        env["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"  # K programs share the card
+    failed, running = 0, []
+
+    def reap(block: bool) -> None:
+        nonlocal failed
+        for item in list(running):
+            run_dir, proc, log = item
+            if (proc.wait() if block else proc.poll()) is None:
+                continue
+            running.remove(item)
+            if log is not None:
+                log.close()
+            if proc.returncode != 0:
+                failed += 1
+                print(f"failed: {run_dir}", file=sys.stderr, flush=True)
+            elif jobs > 1:
+                print(f"finished: {run_dir}", flush=True)
+            if block:
+                return
+
+    for run_dir, cmd in cmds:
+        while len(running) >= jobs:
+            reap(block=False)
+            if len(running) >= jobs:
+                time.sleep(1.0)
         print(" ".join(cmd[1:]), flush=True)
-        if not dry_run and subprocess.run(cmd).returncode != 0:
-            failed += 1
-            print(f"failed: {run_dir}", file=sys.stderr, flush=True)
+        log = None
+        if jobs > 1:
+            os.makedirs(run_dir, exist_ok=True)
+            log = open(os.path.join(run_dir, "train.log"), "a")
+        running.append((run_dir, subprocess.Popen(cmd, env=env, stdout=log, stderr=log), log))
+        if jobs == 1:
+            reap(block=True)
+    while running:
+        reap(block=True)
     return failed
+
+
+def _parse(args) -> dict:
+    """``key=value`` overrides as rcjax.train's flat config takes them."""
+    return {k: yaml.safe_load(v) for k, v in (a.split("=", 1) for a in args)}
+
+
+def _program(run_dir: str, args) -> tuple[str, str | None, int, int]:
+    """(env, physics or None, runs, steps left per run) of a program to run."""
+    flat = _parse(args)
+    if "resume" in flat:
+        with open(os.path.join(run_dir, "config.yaml")) as f:
+            settings = {**yaml.safe_load(f), **flat}
+        done = _last_step(run_dir)
+    else:
+        settings, done = flat_defaults(**flat), 0
+    settings.pop("resume", None)
+    settings["resume"] = None
+    cfg = resolve(settings)
+    return (cfg.env_name, cfg.env_kwargs.get("physics"), cfg.num_runs,
+            cfg.total_steps - done)
+
+
+def _worker_share(run_dir: str, args, jobs: int) -> list[str]:
+    """With several programs at once, ``physics=mujoco`` ones split the cores
+    (a result never depends on the worker count)."""
+    if jobs == 1 or any(a.startswith("physics_workers=") for a in args):
+        return []
+    if _program(run_dir, args)[1] != "mujoco":
+        return []
+    return [f"physics_workers={max(1, (os.cpu_count() or 1) // jobs)}"]
+
+
+def estimate_lines(todo, jobs: int, rates=None, device: str | None = None) -> list[str]:
+    """The wall time ``run`` expects, from the benchmarks' rates on this device
+    (``experiments/paper/estimate.py``)."""
+    if device is None:
+        import jax
+
+        d = jax.devices()[0]
+        device = getattr(d, "device_kind", d.platform)
+    rates = estimate.load_rates() if rates is None else rates
+    seconds, unknown = [], []
+    for run_dir, args in todo:
+        env, physics, runs, steps = _program(run_dir, args)
+        r = estimate.rate(rates, device, env, physics, runs)
+        if r is None:
+            unknown.append(f"{env}" + (f" ({physics})" if physics else "") + f" x{runs}")
+        else:
+            seconds.append(estimate.program_seconds(r, runs, steps))
+    lines = [f"{len(todo)} program(s) to run, {jobs} at a time, on {device}."]
+    if seconds:
+        total = sum(seconds)
+        parallel = max(total / jobs, max(seconds))
+        lines.append(f"estimated wall time of the {len(seconds)} with a measured rate: "
+                     f"{_hours(total)} one after another"
+                     + (f", about {_hours(parallel)} with {jobs} at a time if they do not "
+                        "slow each other" if jobs > 1 else "")
+                     + " (rates: experiments/bench/results)")
+    if unknown:
+        lines.append(f"no measured rate on {device} for: {', '.join(sorted(set(unknown)))} "
+                     "(python -m experiments.bench.bench_agent_steps adds one)")
+    return lines
+
+
+def _hours(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h" if seconds >= 3600 else f"{seconds / 60:.0f} min"
 
 
 # ---------------------------------------------------------------- reporting
@@ -421,6 +538,8 @@ def main(argv=None) -> int:
         if cmd == "run":
             s.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                            help="rcjax.train overrides for every job (e.g. total_steps=200000)")
+            s.add_argument("--jobs", type=int, default=1,
+                           help="programs in flight at once, each its own process")
             s.add_argument("--dry-run", action="store_true")
     args = p.parse_args(argv)
     try:
@@ -430,7 +549,7 @@ def main(argv=None) -> int:
             return 0
         exp = load(args.experiment)
         if args.cmd == "run":
-            return 1 if run(exp, args.root, args.set, args.dry_run) else 0
+            return 1 if run(exp, args.root, args.set, args.dry_run, args.jobs) else 0
         print(report(exp, args.root))
         return 0
     except ReproduceError as e:
