@@ -30,44 +30,22 @@ class ConfigError(ValueError):
     """A bad key or value; the message is one line naming the allowed values."""
 
 
-# SPEC section 1, hyper-parameter table, per environment family.
-FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
-    "dmc": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=2_000_000,
-                w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0,
-                # One batched reset per 10 chunks (11 starts per run): cheetah's
-                # reset settles for 200 physics steps, which on the GPU cost
-                # about the latency of 200 of a chunk's 1000 env steps.
-                reset_every=10),
-    "mobile_robot": dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=1_000_000,
-                         w_target=0.5, expl_noise_start=0.9, expl_noise_end=0.1,
-                         expl_noise_steps=250_000,
-                         # Early episodes end in collisions every few dozen steps;
-                         # a reset (map + planner) costs ~70 env steps, a few % of
-                         # a chunk's updates: 64 fresh starts per chunk, so that
-                         # starts repeat only when episodes average < 16 steps.
-                         reset_pool=64),
-    "maniskill": dict(batch_size=1024, tau=0.99, replay_ratio=0.5, total_steps=2_000_000,
-                      w_target=0.25, expl_noise_start=0.1, expl_noise_end=0.1,
-                      expl_noise_steps=0),
-    "probe": dict(batch_size=64, tau=0.995, replay_ratio=1.0, total_steps=20_000,
-                  w_target=0.5, expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0),
-}
-
-CHOICES = {
-    "algo": ("sac", "td3"),
-    "curriculum": ("rc", "none"),
-    "switch": ("fixed", "actor_fit", "base_reward", "convergence"),
-    "anneal": ("step", "linear", "cosine"),
-    "physics": ("faithful", "fast", "mujoco"),  # envs.dmc.base.PHYSICS, envs.dmc.native
-    "matmul_dtype": tuple(MATMUL_DTYPES),
-    "reward_formulation": ("outcome_outside", "outcome_in_base"),  # envs.mobile_robot.rewards
-    "aux_formulation": ("printed", "normalized"),  # envs.dmc.base.AUX_FORMULATIONS
-}
+# The paper's defaults per env family (SPEC section 1 table), declared with the families.
+FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {k: f.defaults for k, f in envs.FAMILIES.items()}
 
 # Options of one env family, passed to envs.make: key -> family. Another
 # family's env takes only the default (conf/config.yaml).
-ENV_OPTIONS = {"physics": "dmc", "aux_formulation": "dmc", "reward_formulation": "mobile_robot"}
-FAMILY_NAMES = {"dmc": "DM Control tasks", "mobile_robot": "mobile-robot env"}
+ENV_OPTIONS = {key: k for k, f in envs.FAMILIES.items() for key in f.options}
+
+# The keys with named values, each from the module that implements them.
+CHOICES = {
+    "algo": ("sac", "td3"),
+    "curriculum": curriculum.MODES,
+    "switch": curriculum.SWITCHES,
+    "anneal": curriculum.SCHEDULES,
+    "matmul_dtype": tuple(MATMUL_DTYPES),
+    **{key: envs.FAMILIES[k].options[key] for key, k in ENV_OPTIONS.items()},
+}
 _YAML_DEFAULTS = flat_defaults()
 
 # Leaf hyper-parameters: one value or a list (a sweep axis, vmapped).
@@ -78,17 +56,8 @@ CURRICULUM_LEAVES = [f.name for f in dataclasses.fields(curriculum.CurriculumPar
                      if f.name != "rc"]
 LEAVES = sorted(set(AGENT_LEAVES["sac"]) | set(AGENT_LEAVES["td3"]) | set(CURRICULUM_LEAVES))
 
-# Everything else the CLI takes (one value each).
-STATIC_KEYS = [
-    "env", "algo", "curriculum", "switch", "anneal", "hidden", "matmul_dtype", "policy_delay",
-    "smooth_window", "slope_window", "m_fit", "m_slope", "batch_size", "buffer_capacity",
-    "chunk_steps",
-    "replay_ratio", "prefill_steps", "reset_pool", "reset_every", "reset_buffer",
-    "reset_networks",
-    "seeds", "seed", "total_steps", "run_dir", "resume", "checkpoint_every",
-    "chunks_per_call", "tensorboard", "progress", "devices", "compile_cache", "physics_workers",
-    *ENV_OPTIONS,
-]
+# Everything else the CLI takes (one value each): the rest of conf/config.yaml.
+STATIC_KEYS = [k for k in _YAML_DEFAULTS if k not in LEAVES]
 KEYS = sorted(set(STATIC_KEYS) | set(LEAVES))
 
 
@@ -219,7 +188,8 @@ def resolve(flat: dict) -> Experiment:
         if envs.family(env_name) == family:
             env_kwargs[key] = value
         elif value != _YAML_DEFAULTS[key]:
-            raise ConfigError(f"{key}={value!r} applies to the {FAMILY_NAMES[family]} only "
+            raise ConfigError(f"{key}={value!r} applies to the "
+                              f"{envs.FAMILIES[family].description} only "
                               f"(env={env_name!r} does not take it)")
     workers = s["physics_workers"]
     if workers is not None:
@@ -272,9 +242,9 @@ def resolve(flat: dict) -> Experiment:
         cur_cfg = curriculum.CurriculumConfig(
             # Several modes share the "rc" program: each run's leaf rc picks its own.
             mode=modes[0] if len(modes) == 1 else "rc", switch=s["switch"], schedule=s["anneal"],
-            smooth_window=_int("smooth_window", s["smooth_window"], 1),
-            slope_window=_int("slope_window", s["slope_window"], 2),
-            m_fit=_int("m_fit", s["m_fit"], 1), m_slope=_int("m_slope", s["m_slope"], 1),
+            # CurriculumConfig checks its windows and streaks (one minimum each).
+            smooth_window=s["smooth_window"], slope_window=s["slope_window"],
+            m_fit=s["m_fit"], m_slope=s["m_slope"],
         )
         reset_every = 1 if s["reset_every"] is None else _int("reset_every", s["reset_every"], 1)
         reset_pool = s["reset_pool"]

@@ -204,3 +204,25 @@ def test_the_cli_exits_2_in_one_line_and_writes_nothing(key, tmp_path):
     lines = [line for line in out.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith(f"rcjax: error: {key}="), out.stderr
     assert os.listdir(tmp_path) == [], os.listdir(tmp_path)  # nothing written
+
+
+def test_each_family_declares_the_option_values_its_envs_implement():
+    from envs.dmc import base
+    from envs.mobile_robot import rewards
+
+    dmc, robot = envs.FAMILIES["dmc"], envs.FAMILIES["mobile_robot"]
+    assert set(dmc.options["physics"]) == set(base.PHYSICS) | {"mujoco"}  # mujoco: native.py
+    assert set(dmc.options["aux_formulation"]) == set(base.AUX_FORMULATIONS)
+    assert robot.options["reward_formulation"] == rewards.FORMULATIONS
+    # Every option's CLI default is one of its values, and every family sets the same keys.
+    for f in envs.FAMILIES.values():
+        for key, values in f.options.items():
+            assert flat_defaults()[key] in values, key
+        assert set(f.defaults) - {"reset_every", "reset_pool"} == \
+            set(envs.FAMILIES["probe"].defaults), f.description
+    assert {envs.family(n) for n in envs.names(include_probes=True)} == set(envs.FAMILIES)
+
+
+def test_the_static_keys_are_the_rest_of_the_yaml():
+    assert set(config.STATIC_KEYS) | set(config.LEAVES) == set(flat_defaults())
+    assert not set(config.STATIC_KEYS) & set(config.LEAVES)

@@ -1,5 +1,5 @@
 # rcjax defaults. `null` means "the environment family's paper default"
-# (SPEC section 1 table, rcjax/config.py FAMILY_DEFAULTS). Any leaf
+# (SPEC section 1 table, envs/families.py). Any leaf
 # hyper-parameter may be a list, e.g. w_target=[0.25,0.5,0.75]: each list is a
 # sweep axis, and all runs (seeds x lists) train in one vmapped program.
 
