@@ -166,23 +166,56 @@ def check_keys(keys) -> None:
 
 def resolve(flat: dict) -> Experiment:
     """Validates the flat config and builds the experiment it describes."""
+    s = _with_family_defaults(flat)
+    env_name = s["env"]
+    algo = _one_of("algo", s["algo"])
+    modes = _curricula(s["curriculum"])
+    _one_of("switch", s["switch"])
+    _one_of("anneal", s["anneal"])
+    env_kwargs = _env_kwargs(s)
+    sweep = _sweep(s, algo, modes)
+    if not isinstance(s["run_dir"], str) or not s["run_dir"].strip():
+        raise ConfigError(f"run_dir={s['run_dir']!r} must be a directory path")
+    for key in FLAGS:
+        _flag(key, s[key])
+    for key in ("checkpoint_every", "chunks_per_call"):
+        _int(key, s[key], 1)
+    env = envs.make(env_name, **env_kwargs)
+    total_steps = _int("total_steps", s["total_steps"], 1)
+    train = _train_config(s, algo, modes, env.episode_length)
+    if total_steps < train.prefill_steps:
+        raise ConfigError(f"total_steps={total_steps} is shorter than "
+                          f"prefill_steps={train.prefill_steps}")
+    runs, seeds, hparams = _runs(s, algo, sweep)
+    if s["resume"] is not None:
+        s["run_dir"] = s["resume"]
+    return Experiment(
+        env_name=env_name, env_kwargs=env_kwargs, train=train, hparams=hparams, runs=tuple(runs),
+        seeds=np.asarray(seeds), total_steps=total_steps, settings=s,
+    )
+
+
+def _with_family_defaults(flat: dict) -> dict:
+    """A copy of ``flat`` with every key checked present and the env's family
+    defaults in the keys left null."""
     check_keys(flat)
     s = dict(flat)
     missing = sorted(set(KEYS) - set(s))
     if missing:
         raise ConfigError(f"missing key {missing[0]!r}")
-    env_name = s["env"]
-    if env_name not in envs.names(include_probes=True):
-        raise ConfigError(f"env={env_name!r} is not known; allowed: "
+    if s["env"] not in envs.names(include_probes=True):
+        raise ConfigError(f"env={s['env']!r} is not known; allowed: "
                           f"{', '.join(envs.names(include_probes=True))}")
-    for key, value in FAMILY_DEFAULTS[envs.family(env_name)].items():
+    for key, value in FAMILY_DEFAULTS[envs.family(s["env"])].items():
         if s.get(key) is None:
             s[key] = value
-    algo = _one_of("algo", s["algo"])
-    modes = _curricula(s["curriculum"])
-    _one_of("switch", s["switch"])
-    _one_of("anneal", s["anneal"])
-    env_kwargs = {}
+    return s
+
+
+def _env_kwargs(s: dict) -> dict:
+    """``envs.make``'s options for this env: its family's keys; another
+    family's keys must keep their defaults."""
+    env_name, env_kwargs = s["env"], {}
     for key, family in ENV_OPTIONS.items():
         value = _one_of(key, s[key])
         if envs.family(env_name) == family:
@@ -200,30 +233,25 @@ def resolve(flat: dict) -> Experiment:
                               f"{env_kwargs.get('physics', 'none')})")
     if env_kwargs.get("physics") == "mujoco":
         env_kwargs["workers"] = workers
+    return env_kwargs
+
+
+def _sweep(s: dict, algo: str, modes: list[str]) -> dict[str, list]:
+    """Every sweep axis's values, in the order the runs enumerate them: after
+    the seed, w_target, then the curriculum (the runs of one w_target side by
+    side), then the others in field order. Every leaf is checked, the other
+    algorithm's too."""
     values = {}
-    for key in LEAVES:  # the other algorithm's leaves are checked too
+    for key in LEAVES:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")
         values[key] = [_leaf(key, v) for v in _floats(key, s[key])]
-    if not isinstance(s["run_dir"], str) or not s["run_dir"].strip():
-        raise ConfigError(f"run_dir={s['run_dir']!r} must be a directory path")
+    names = [k for k in AGENT_LEAVES[algo] + CURRICULUM_LEAVES if k != "w_target"]
+    return {"w_target": values["w_target"], "curriculum": modes,
+            **{key: values[key] for key in names}}
 
-    # w_target is the outermost axis after the seed, then the curriculum (the runs of one
-    # w_target side by side), then the others in field order.
-    names = ["w_target"] + [k for k in AGENT_LEAVES[algo] + CURRICULUM_LEAVES if k != "w_target"]
-    sweep = {"w_target": values["w_target"], "curriculum": modes,
-             **{key: values[key] for key in names[1:]}}
-    for key in FLAGS:
-        _flag(key, s[key])
-    for key in ("checkpoint_every", "chunks_per_call"):
-        _int(key, s[key], 1)
 
-    env = envs.make(env_name, **env_kwargs)
-    chunk_steps = _int("chunk_steps", s["chunk_steps"], 1)
-    total_steps = _int("total_steps", s["total_steps"], 1)
-    if total_steps % chunk_steps:
-        raise ConfigError(f"total_steps={total_steps} must be a multiple of "
-                          f"chunk_steps={chunk_steps}")
+def _agent_config(s: dict, algo: str):
     hidden = s["hidden"]
     if isinstance(hidden, int):
         hidden = [hidden]
@@ -234,10 +262,17 @@ def resolve(flat: dict) -> Experiment:
     matmul_dtype = _one_of("matmul_dtype", s["matmul_dtype"])
     policy_delay = _int("policy_delay", s["policy_delay"], 1)  # TD3's; checked for both
     if algo == "sac":
-        agent_cfg = sac.SACConfig(hidden=hidden, matmul_dtype=matmul_dtype)
-    else:
-        agent_cfg = td3.TD3Config(hidden=hidden, matmul_dtype=matmul_dtype,
-                                  policy_delay=policy_delay)
+        return sac.SACConfig(hidden=hidden, matmul_dtype=matmul_dtype)
+    return td3.TD3Config(hidden=hidden, matmul_dtype=matmul_dtype, policy_delay=policy_delay)
+
+
+def _train_config(s: dict, algo: str, modes: list[str], episode_length: int) -> TrainConfig:
+    """The static training config; the dataclasses' own checks become ConfigErrors."""
+    chunk_steps = _int("chunk_steps", s["chunk_steps"], 1)
+    if _int("total_steps", s["total_steps"], 1) % chunk_steps:
+        raise ConfigError(f"total_steps={s['total_steps']} must be a multiple of "
+                          f"chunk_steps={chunk_steps}")
+    agent_cfg = _agent_config(s, algo)
     try:
         cur_cfg = curriculum.CurriculumConfig(
             # Several modes share the "rc" program: each run's leaf rc picks its own.
@@ -248,17 +283,16 @@ def resolve(flat: dict) -> Experiment:
         )
         reset_every = 1 if s["reset_every"] is None else _int("reset_every", s["reset_every"], 1)
         reset_pool = s["reset_pool"]
-        reset_pool = (default_reset_pool(chunk_steps * reset_every, env.episode_length)
+        reset_pool = (default_reset_pool(chunk_steps * reset_every, episode_length)
                       if reset_pool is None else _int("reset_pool", reset_pool, 1))
         replay_ratio = _floats("replay_ratio", s["replay_ratio"])
         if len(replay_ratio) != 1 or not (math.isfinite(replay_ratio[0]) and replay_ratio[0] > 0):
             raise ConfigError(f"replay_ratio={s['replay_ratio']} must be one finite number > 0")
-        replay_ratio = replay_ratio[0]
-        train = TrainConfig(
+        return TrainConfig(
             algo=algo, agent=agent_cfg, curriculum=cur_cfg,
             batch_size=_int("batch_size", s["batch_size"], 1),
             buffer_capacity=_int("buffer_capacity", s["buffer_capacity"], 1),
-            chunk_steps=chunk_steps, replay_ratio=replay_ratio,
+            chunk_steps=chunk_steps, replay_ratio=replay_ratio[0],
             prefill_steps=_int("prefill_steps", s["prefill_steps"], 0),
             reset_pool=reset_pool, reset_every=reset_every, reset_buffer=bool(s["reset_buffer"]),
             reset_networks=bool(s["reset_networks"]),
@@ -267,10 +301,11 @@ def resolve(flat: dict) -> Experiment:
         raise
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    if total_steps < train.prefill_steps:
-        raise ConfigError(f"total_steps={total_steps} is shorter than "
-                          f"prefill_steps={train.prefill_steps}")
 
+
+def _runs(s: dict, algo: str, sweep: dict[str, list]) -> tuple[list, list, HParams]:
+    """The runs (seeds x sweep axes): each one's row of metrics.csv columns,
+    its seed, and all runs' leaves stacked ``[N]``."""
     n_seeds = _int("seeds", s["seeds"], 1)
     seed0 = _int("seed", s["seed"], 0)
     swept = [k for k, v in sweep.items() if len(v) > 1]
@@ -291,12 +326,7 @@ def resolve(flat: dict) -> Experiment:
     hparams = HParams(agent=stacked(params_cls, AGENT_LEAVES[algo]),
                       curriculum=stacked(curriculum.CurriculumParams, CURRICULUM_LEAVES + ["rc"]),
                       active=jnp.ones(len(rows), jnp.float32))
-    if s["resume"] is not None:
-        s["run_dir"] = s["resume"]
-    return Experiment(
-        env_name=env_name, env_kwargs=env_kwargs, train=train, hparams=hparams, runs=tuple(runs),
-        seeds=np.asarray(seeds), total_steps=total_steps, settings=s,
-    )
+    return runs, seeds, hparams
 
 
 def local_devices(value) -> list:
