@@ -269,3 +269,25 @@ def test_the_estimate_interpolates_the_measured_rates_log_log():
         "no measured rate on card for: cheetah-run (mujoco) x1 "
         "(python -m experiments.bench.bench_agent_steps adds one)"]
     assert reproduce._hours(13.0 * 3600) == "13.0 h"
+
+
+def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
+    exp = reproduce.Experiment(
+        name="beside", title="Beside", envs=("walker-run", "mobile-robot"),
+        jobs={"SAC": (), "RC-SAC": ()}, metrics=("r_w_target",), last_steps=1000,
+        paper={"metric": "r_w_target", "w_target": {"mobile-robot": 0.75},
+               "values": {"walker-run": {"SAC": "0.45 ± 0.00"},
+                          "mobile-robot": {"SAC": "0.12 ± 0.15"}}})
+    for env, ws in (("walker-run", [0.5]), ("mobile-robot", [0.25, 0.75])):
+        for job in exp.jobs:
+            _write_run(exp.run_dir(str(tmp_path), env, job), [
+                {"chunk": 1, "step": 1000, "run": i, "seed": 0, "w_target": w,
+                 "r_w_target": w} for i, w in enumerate(ws)])
+    text = open(reproduce.report(exp, str(tmp_path))).read()
+    assert "| walker-run | 0.5 | 0.500 ± 0.000 (paper 0.45 ± 0.00) | 0.500 ± 0.000 |" in text
+    assert "| mobile-robot | 0.25 | 0.250 ± 0.000 | 0.250 ± 0.000 |" in text
+    assert "| mobile-robot | 0.75 | 0.750 ± 0.000 (paper 0.12 ± 0.15) | 0.750 ± 0.000 |" in text
+    table = reproduce.load("fig_rc_improve").paper
+    assert table["values"]["finger-spin"] == {"TD3": "0.46 ± 0.00", "RC-TD3": "0.77 ± 0.05",
+                                              "SAC": "0.44 ± 0.00", "RC-SAC": "0.83 ± 0.00"}
+    assert len(table["values"]) == 17

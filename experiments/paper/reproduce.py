@@ -67,6 +67,18 @@ class Experiment:
     metrics: tuple[str, ...] = ("r_base", "r_w_target")
     smooth: int = 200  # Savitzky-Golay window, in logged chunks
     last_steps: int = 50_000
+    # The paper's own numbers: {"metric", "w_target": {env: w}, "values": {env: {job: "m ± s"}}}
+    paper: dict = field(default_factory=dict)
+
+    def paper_cell(self, metric: str, env: str, job: str, w: float) -> str | None:
+        """The paper's value for this cell, where it reports one."""
+        if self.paper.get("metric") != metric:
+            return None
+        w_paper = self.paper.get("w_target", {}).get(env)
+        if w_paper is not None and abs(w - w_paper) > 1e-9:
+            return None
+        value = self.paper.get("values", {}).get(env, {}).get(job)
+        return None if value is None else str(value)
 
     def overrides(self, env: str, job: str, extra=()) -> list[str]:
         """The ``rcjax.train`` arguments of one program (later ones win)."""
@@ -132,7 +144,7 @@ def load(name: str) -> Experiment:
     with open(path) as f:
         raw = yaml.safe_load(f)
     allowed = {"title", "envs", "jobs", "common", "per_family", "per_env", "metrics", "smooth",
-               "last_steps"}
+               "last_steps", "paper"}
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ReproduceError(f"{path}: key {unknown[0]!r} is not known; "
@@ -144,6 +156,11 @@ def load(name: str) -> Experiment:
         check_keys(a.split("=", 1)[0] for a in overrides)
     except ConfigError as e:
         raise ReproduceError(f"{path}: {e}") from None
+    paper = raw.get("paper") or {}
+    for env, cells in (paper.get("values") or {}).items():
+        if env not in raw["envs"] or not set(cells) <= set(raw["jobs"]):
+            raise ReproduceError(f"{path}: the paper's values name {env!r} or a job "
+                                 f"({', '.join(cells)}) that is not in envs or jobs")
     return Experiment(
         name=name, title=raw["title"], envs=tuple(raw["envs"]),
         jobs={k: tuple(v) for k, v in raw["jobs"].items()},
@@ -153,6 +170,7 @@ def load(name: str) -> Experiment:
         metrics=tuple(raw.get("metrics", Experiment.metrics)),
         smooth=int(raw.get("smooth", Experiment.smooth)),
         last_steps=int(raw.get("last_steps", Experiment.last_steps)),
+        paper=paper,
     )
 
 
@@ -442,7 +460,9 @@ def table(exp: Experiment, groups: dict, metric: str) -> str:
                     cells.append("")
                     continue
                 per_job[job].append(mean)
-                cells.append(f"{mean:.3f} ± {std:.3f}")
+                theirs = exp.paper_cell(metric, env, job, w)
+                cells.append(f"{mean:.3f} ± {std:.3f}"
+                             + (f" (paper {theirs})" if theirs is not None else ""))
             if any(cells):
                 lines.append(f"| {env} | " + (f"{w:g} | " if len(ws) > 1 else "")
                              + " | ".join(cells) + " |")
@@ -514,6 +534,9 @@ def report(exp: Experiment, root: str) -> str:
     for m in exp.metrics:
         png = f"{m.replace('=', '')}.png"
         lines += [f"## {m}", ""]
+        if exp.paper.get("metric") == m:
+            lines += ["In parentheses: the paper's value for the cell (its table, "
+                      f"{exp.last_steps:,} last steps of its full protocol).", ""]
         if plot(exp, groups, m, os.path.join(out_dir, png)):
             lines += [table(exp, groups, m), "",
                       f"![{m}]({png}) (mean over seeds, Savitzky-Golay smoothed over "
