@@ -291,3 +291,16 @@ def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
     assert table["values"]["finger-spin"] == {"TD3": "0.46 ± 0.00", "RC-TD3": "0.77 ± 0.05",
                                               "SAC": "0.44 ± 0.00", "RC-SAC": "0.83 ± 0.00"}
     assert len(table["values"]) == 17
+
+
+def test_env_and_only_pick_part_of_an_experiment(capsys):
+    exp = reproduce.subset(reproduce.load("fig_rc_improve"), ["mobile-robot"], ["RC-SAC"])
+    assert exp.envs == ("mobile-robot",)
+    assert [p.label for p in exp.programs()] == ["SAC+RC-SAC"]  # the whole program
+    assert reproduce.main(["run", "fig_rc_improve", "--only", "PPO", "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("reproduce: error: --only PPO is not a program or job of "
+                          "fig_rc_improve; allowed: RC-SAC, RC-TD3, SAC, SAC+RC-SAC, TD3")
+    assert reproduce.main(["report", "fig_resets", "--env", "walker-run"]) == 2
+    assert "--env walker-run is not in fig_resets; allowed: finger-spin, PullCubeToolMO-v1" \
+        in capsys.readouterr().err

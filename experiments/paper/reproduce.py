@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import glob
 import os
 import re
@@ -172,6 +173,28 @@ def load(name: str) -> Experiment:
         last_steps=int(raw.get("last_steps", Experiment.last_steps)),
         paper=paper,
     )
+
+
+def subset(exp: Experiment, env_names=None, programs=None) -> Experiment:
+    """``exp`` restricted to some of its envs and programs (a program named by
+    its label or by one of its jobs keeps all its jobs)."""
+    if env_names:
+        unknown = sorted(set(env_names) - set(exp.envs))
+        if unknown:
+            raise ReproduceError(f"--env {unknown[0]} is not in {exp.name}; "
+                                 f"allowed: {', '.join(exp.envs)}")
+        exp = dataclasses.replace(exp, envs=tuple(e for e in exp.envs if e in env_names))
+    if programs:
+        chosen = [p for p in exp.programs()
+                  if p.label in programs or set(p.jobs.values()) & set(programs)]
+        named = {p.label for p in exp.programs()} | set(exp.jobs)
+        unknown = sorted(set(programs) - named)
+        if unknown:
+            raise ReproduceError(f"--only {unknown[0]} is not a program or job of {exp.name}; "
+                                 f"allowed: {', '.join(sorted(named))}")
+        keep = {j for p in chosen for j in p.jobs.values()}
+        exp = dataclasses.replace(exp, jobs={j: a for j, a in exp.jobs.items() if j in keep})
+    return exp
 
 
 # ------------------------------------------------------------------ running
@@ -558,9 +581,12 @@ def main(argv=None) -> int:
         s = sub.add_parser(cmd)
         s.add_argument("experiment")
         s.add_argument("--root", default="runs/paper")
+        s.add_argument("--env", nargs="+", default=None, help="only these of its envs")
         if cmd == "run":
             s.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                            help="rcjax.train overrides for every job (e.g. total_steps=200000)")
+            s.add_argument("--only", nargs="+", default=None, metavar="PROGRAM",
+                           help="only these programs: their labels (SAC+RC-SAC) or jobs")
             s.add_argument("--jobs", type=int, default=1,
                            help="programs in flight at once, each its own process")
             s.add_argument("--dry-run", action="store_true")
@@ -570,7 +596,7 @@ def main(argv=None) -> int:
             for n in names():
                 print(f"{n:28s} {load(n).title}")
             return 0
-        exp = load(args.experiment)
+        exp = subset(load(args.experiment), args.env, getattr(args, "only", None))
         if args.cmd == "run":
             return 1 if run(exp, args.root, args.set, args.dry_run, args.jobs) else 0
         print(report(exp, args.root))
