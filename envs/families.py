@@ -26,20 +26,17 @@ class Family:
 FAMILIES: dict[str, Family] = {
     "dmc": Family(
         "DM Control tasks",
-        {
-            "pendulum-swingup": ("envs.dmc.pendulum", "SwingUp"),
-            "walker-run": ("envs.dmc.walker", "Run"),
-            "walker-walk": ("envs.dmc.walker", "Walk"),
-            "cheetah-run": ("envs.dmc.cheetah", "Run"),
-            "reacher-easy": ("envs.dmc.reacher", "Easy"),
-            "reacher-hard": ("envs.dmc.reacher", "Hard"),
-            "finger-spin": ("envs.dmc.finger", "Spin"),
-            "finger-turn-easy": ("envs.dmc.finger", "TurnEasy"),
-            "finger-turn-hard": ("envs.dmc.finger", "TurnHard"),
-            "ball_in_cup-catch": ("envs.dmc.ball_in_cup", "Catch"),
-            "fish-upright": ("envs.dmc.fish", "Upright"),
-            "fish-swim": ("envs.dmc.fish", "Swim"),
-        },
+        # domain-task -> envs.dmc.<domain>.<factory>
+        {f"{domain}-{task}": (f"envs.dmc.{domain}", factory)
+         for domain, tasks in (("pendulum", {"swingup": "SwingUp"}),
+                               ("walker", {"run": "Run", "walk": "Walk"}),
+                               ("cheetah", {"run": "Run"}),
+                               ("reacher", {"easy": "Easy", "hard": "Hard"}),
+                               ("finger", {"spin": "Spin", "turn-easy": "TurnEasy",
+                                           "turn-hard": "TurnHard"}),
+                               ("ball_in_cup", {"catch": "Catch"}),
+                               ("fish", {"upright": "Upright", "swim": "Swim"}))
+         for task, factory in tasks.items()},
         dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=2_000_000, w_target=0.5,
              expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0,
              # One batched reset per 10 chunks (11 starts per run): cheetah's
@@ -65,24 +62,18 @@ FAMILIES: dict[str, Family] = {
     ),
     "maniskill": Family(
         "ManiSkill3 tasks",
-        {
-            "PickCubeMO-v1": ("envs.maniskill.tasks", "PickCube"),
-            "PullCubeMO-v1": ("envs.maniskill.tasks", "PullCube"),
-            "PullCubeToolMO-v1": ("envs.maniskill.tasks", "PullCubeTool"),
-            "LiftPegUprightMO-v1": ("envs.maniskill.tasks", "LiftPegUpright"),
-        },
+        # The paper's "MO" (multi-objective) variants of ManiSkill3's tasks.
+        {f"{task}MO-v1": ("envs.maniskill.tasks", task)
+         for task in ("PickCube", "PullCube", "PullCubeTool", "LiftPegUpright")},
         dict(batch_size=1024, tau=0.99, replay_ratio=0.5, total_steps=2_000_000, w_target=0.25,
              expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0),
     ),
     # Probe environments with known values (tests and debugging).
     "probe": Family(
         "probe envs",
-        {
-            "probe-constant": ("envs.probes", "ConstantReward"),
-            "probe-action": ("envs.probes", "ActionReward"),
-            "probe-two-step": ("envs.probes", "TwoStep"),
-            "probe-nan-reward": ("envs.probes", "NaNReward"),
-        },
+        {f"probe-{name}": ("envs.probes", factory)
+         for name, factory in (("constant", "ConstantReward"), ("action", "ActionReward"),
+                               ("two-step", "TwoStep"), ("nan-reward", "NaNReward"))},
         dict(batch_size=64, tau=0.995, replay_ratio=1.0, total_steps=20_000, w_target=0.5,
              expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0),
     ),
