@@ -40,8 +40,8 @@ FAMILIES: dict[str, Family] = {
         dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=2_000_000, w_target=0.5,
              expl_noise_start=0.1, expl_noise_end=0.1, expl_noise_steps=0,
              # One batched reset per 10 chunks (11 starts per run): cheetah's
-             # reset settles for 200 physics steps, which on the GPU cost
-             # about the latency of 200 of a chunk's 1000 env steps.
+             # reset settles for 200 physics steps (BENCHMARKS.md, "Where a
+             # chunk's time goes").
              reset_every=10),
         # physics: envs.dmc.base.PHYSICS (MJX) and envs.dmc.native (MuJoCo C);
         # aux_formulation: envs.dmc.base.AUX_FORMULATIONS.
@@ -52,10 +52,10 @@ FAMILIES: dict[str, Family] = {
         {"mobile-robot": ("envs.mobile_robot.env", "MobileRobot")},
         dict(batch_size=128, tau=0.995, replay_ratio=1.0, total_steps=1_000_000, w_target=0.5,
              expl_noise_start=0.9, expl_noise_end=0.1, expl_noise_steps=250_000,
-             # Early episodes end in collisions every few dozen steps; a reset
-             # (map + planner) costs ~70 env steps, a few % of a chunk's
-             # updates: 64 fresh starts per chunk, so that starts repeat only
-             # when episodes average < 16 steps.
+             # Early episodes end in collisions every few dozen steps, and a
+             # reset (map + planner) costs many env steps (docs/mobile_robot.md):
+             # 64 fresh starts per chunk, so that starts repeat only when
+             # episodes average < 16 steps.
              reset_pool=64),
         # envs.mobile_robot.rewards.FORMULATIONS
         {"reward_formulation": ("outcome_outside", "outcome_in_base")},

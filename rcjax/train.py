@@ -262,7 +262,8 @@ def _main(cfg) -> None:
     exp = resolve(settings)
     if cache is not None:
         # Same program, same executable: a rerun or a resume of the same
-        # config loads it instead of compiling again (~1 min on the GPU).
+        # config loads it instead of compiling again (BENCHMARKS.md has the
+        # compile times).
         jax.config.update("jax_compilation_cache_dir", cache)
         # A size cap turns on JAX's LRU eviction and its file lock, so sweeps
         # neither fill the disk nor race when jobs share the directory.

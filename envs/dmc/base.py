@@ -93,11 +93,10 @@ PHYSICS = {
     "fast": {"ls_iterations": 6},
 }
 # How the line search loops (envs/dmc/line_search.py; both run the same
-# iterates). Under vmap MJX's own scan computes all 50
-# iterations of a faithful search, converged or not, where a walker search
-# converges after 3.8 on average: the early exit makes faithful 1.8-3.6x
-# faster on the CPU. With the cap at 6 the scan is as fast on the CPU
-# (docs/dmc.md, "Solver settings").
+# iterates). Under vmap MJX's own scan computes all 50 iterations of a
+# faithful search, converged or not, where a search mostly converges within a
+# few: the early exit stops there. With the cap at 6 the scan costs as little
+# (docs/dmc.md, "Solver settings", has the measurements).
 LINE_SEARCH = {
     "faithful": "early_exit",
     "fast": "scan",

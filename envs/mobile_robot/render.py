@@ -38,8 +38,8 @@ def follow_path_policy(obs: jax.Array, key: jax.Array) -> jax.Array:
     """A naive scripted baseline from the observation alone: turn towards the
     next path corner (``obs[169:171]``), drive at ``v_ref`` (slower while the
     corner is far off the heading). Blind to obstacles: it only shows that the
-    reference path is drivable (>90 % success with the temporary and dynamic
-    obstacles removed, about 40 % with them)."""
+    reference path is drivable (docs/mobile_robot.md gives its success rate
+    with the temporary and dynamic obstacles removed)."""
     del key
     err = jnp.arctan2(obs[170], obs[169])
     v = (obs[164] + 1.0) - 0.5  # undo 2 (v - v_min) / (v_max - v_min) - 1
