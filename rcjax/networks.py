@@ -61,17 +61,22 @@ class TwinCritic(nn.Module):
         return ensemble(self.hidden, 1, self.dtype)(x)[..., 0, :]
 
 
-class GaussianActor(nn.Module):
+class Actor(nn.Module):
+    """A policy over ``[-1, 1]^action_size`` on ``hidden`` ReLU layers; the
+    subclasses are its heads."""
+
+    hidden: Sequence[int]
+    action_size: int
+    dtype: Any = None
+
+
+class GaussianActor(Actor):
     """Pre-tanh Gaussian policy head: returns ``(mean, log_std)``, each ``[..., action_size]``.
 
     ``log_std`` is squashed smoothly into ``[LOG_STD_MIN, LOG_STD_MAX] = [-5, 2]``
     by ``min + (max - min) * (tanh(x) + 1) / 2`` (SpinningUp / CleanRL style), so
     it has a gradient everywhere and the std stays in ``[0.0067, 7.4]``.
     """
-
-    hidden: Sequence[int]
-    action_size: int
-    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -80,12 +85,8 @@ class GaussianActor(nn.Module):
         return mean, squash_log_std(raw)
 
 
-class DeterministicActor(nn.Module):
+class DeterministicActor(Actor):
     """TD3 policy: ``tanh(MLP(obs))`` in ``[-1, 1]^action_size``."""
-
-    hidden: Sequence[int]
-    action_size: int
-    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
