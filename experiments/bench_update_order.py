@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from rcjax import actor_critic as ac
 from rcjax import sac
 from rcjax.networks import polyak
 from rcjax.types import Batch
@@ -32,27 +33,24 @@ from rcjax.types import Batch
 def update_old_critic(state: sac.SACState, batch: Batch, key, cfg, hp):
     """``sac.update`` with the actor loss on the critic from before the step (Brax's order)."""
     batch = jax.tree.map(lambda x: x[0], batch)
-    action_size = batch.action.shape[-1]
+    action_size = state.action_size
     k_critic, k_actor = jax.random.split(key)
-    opt_a, opt_c, opt_t = sac._optimisers(hp)
-    (c_loss, _), c_grads = jax.value_and_grad(sac.critic_loss, has_aux=True)(
-        state.critic_params, state.target_critic_params, state.actor_params, state.log_alpha,
-        batch, k_critic, cfg, hp, action_size)
-    c_updates, critic_opt_state = opt_c.update(c_grads, state.critic_opt_state)
-    critic_params = optax.apply_updates(state.critic_params, c_updates)
-    (a_loss, a_aux), a_grads = jax.value_and_grad(sac.actor_loss, has_aux=True)(
-        state.actor_params, state.critic_params, state.log_alpha, batch, k_actor, cfg,
-        action_size)
-    a_updates, actor_opt_state = opt_a.update(a_grads, state.actor_opt_state)
-    actor_params = optax.apply_updates(state.actor_params, a_updates)
-    t_grad = jax.grad(sac.alpha_loss)(state.log_alpha, a_aux["log_prob"], -float(action_size))
-    t_updates, alpha_opt_state = opt_t.update(t_grad, state.alpha_opt_state)
+    opt_a, opt_c = ac.optimisers(hp)
+    (c_loss, _), critic_params, critic_opt_state = ac.gradient_step(
+        sac.critic_loss, opt_c, state.critic_params, state.critic_opt_state,
+        state.target_critic_params, state.actor_params, state.log_alpha, batch, k_critic,
+        cfg, hp, action_size, has_aux=True)
+    (a_loss, a_aux), actor_params, actor_opt_state = ac.gradient_step(
+        sac.actor_loss, opt_a, state.actor_params, state.actor_opt_state,
+        state.critic_params, state.log_alpha, batch, k_actor, cfg, action_size, has_aux=True)
+    _, log_alpha, alpha_opt_state = ac.gradient_step(
+        sac.alpha_loss, optax.adam(hp.lr_alpha), state.log_alpha, state.alpha_opt_state,
+        a_aux["log_prob"], -float(action_size))
     new = state.replace(
         actor_params=actor_params, critic_params=critic_params,
         target_critic_params=polyak(state.target_critic_params, critic_params, hp.tau),
-        log_alpha=optax.apply_updates(state.log_alpha, t_updates),
-        actor_opt_state=actor_opt_state, critic_opt_state=critic_opt_state,
-        alpha_opt_state=alpha_opt_state)
+        log_alpha=log_alpha, actor_opt_state=actor_opt_state,
+        critic_opt_state=critic_opt_state, alpha_opt_state=alpha_opt_state)
     return new, {"critic_loss": c_loss, "actor_loss": a_loss}
 
 

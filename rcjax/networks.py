@@ -101,16 +101,6 @@ def compute_dtype(matmul_dtype: str):
     return MATMUL_DTYPES[matmul_dtype]
 
 
-def init_actor_critic(key: jax.Array, obs_size: int, action_size: int, actor: nn.Module,
-                      critic: nn.Module):
-    """Fresh ``(actor_params, critic_params)`` for SAC and TD3: one key each,
-    split from ``key``, initialised on a zero observation (and action)."""
-    k_actor, k_critic = jax.random.split(key)
-    obs = jnp.zeros((1, obs_size), jnp.float32)
-    act = jnp.zeros((1, action_size), jnp.float32)
-    return actor.init(k_actor, obs), critic.init(k_critic, obs, act)
-
-
 def squash_log_std(raw: jax.Array) -> jax.Array:
     """Map an unbounded network output into ``[LOG_STD_MIN, LOG_STD_MAX]``."""
     return LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (jnp.tanh(raw) + 1.0)

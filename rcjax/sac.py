@@ -8,48 +8,39 @@ entropy-constrained temperature ``L(alpha) = E[-alpha log pi - alpha H~]``,
 ``H~ = -dim(A)``, ``alpha_init = 1``.
 
 Hyper-parameters in :class:`SACParams` are pytree leaves (one value per run
-under ``jax.vmap``); the Adam optimisers are rebuilt from them on every call,
-which is free because Adam's state does not depend on the learning rate.
+under ``jax.vmap``); the critic, the Adam optimisers and the critic loss are
+those of :mod:`rcjax.actor_critic`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rcjax.networks import (
-    GaussianActor,
-    TwinCritic,
-    compute_dtype,
-    init_actor_critic,
-    polyak,
-    sample_tanh_gaussian,
-)
+from rcjax import actor_critic as ac
+from rcjax.networks import GaussianActor, polyak, sample_tanh_gaussian
 from rcjax.types import Batch
 
 STEPS_PER_UPDATE = 1  # gradient steps performed by one call of `update`
 
 
 @dataclass(frozen=True)
-class SACConfig:
-    """Static (shape-defining) settings."""
+class SACConfig(ac.ActorCriticConfig):
+    """Static (shape-defining) settings: ``hidden``, ``matmul_dtype``."""
 
-    hidden: tuple[int, ...] = (256, 256)
-    matmul_dtype: str = "float32"  # or "bfloat16": the layers' compute dtype (params float32)
+    actor_type: ClassVar[type[GaussianActor]] = GaussianActor
 
 
 @struct.dataclass
-class SACParams:
-    """Per-run hyper-parameters (float32 scalar leaves; vmappable)."""
+class SACParams(ac.ActorCriticParams):
+    """Per-run hyper-parameters: ``gamma``, ``tau``, ``lr_actor``, ``lr_critic``, and
+    the temperature's (float32 scalar leaves; vmappable)."""
 
-    gamma: float = 0.99
-    tau: float = 0.995  # target <- tau * target + (1 - tau) * online (paper convention)
-    lr_actor: float = 3e-4
-    lr_critic: float = 3e-4
     lr_alpha: float = 3e-4
     alpha_init: float = 1.0
 
@@ -63,6 +54,7 @@ class SACState:
     actor_opt_state: optax.OptState
     critic_opt_state: optax.OptState
     alpha_opt_state: optax.OptState
+    action_size: int = struct.field(pytree_node=False)  # the actor's; static, not a leaf
 
 
 def steps_per_update(cfg: SACConfig) -> int:
@@ -71,63 +63,33 @@ def steps_per_update(cfg: SACConfig) -> int:
     return STEPS_PER_UPDATE
 
 
-def _actor(cfg: SACConfig, action_size: int) -> GaussianActor:
-    return GaussianActor(cfg.hidden, action_size, compute_dtype(cfg.matmul_dtype))
-
-
-def _critic(cfg: SACConfig) -> TwinCritic:
-    return TwinCritic(cfg.hidden, compute_dtype(cfg.matmul_dtype))
-
-
-def _optimisers(hp: SACParams):
-    return optax.adam(hp.lr_actor), optax.adam(hp.lr_critic), optax.adam(hp.lr_alpha)
-
-
-def init(
-    key: jax.Array, obs_size: int, action_size: int, cfg: SACConfig, hp: SACParams
-) -> SACState:
+def init(key: jax.Array, obs_size: int, action_size: int, cfg: SACConfig,
+         hp: SACParams) -> SACState:
     """Fresh networks, target = online critic, ``log_alpha = log(alpha_init)``."""
-    actor_params, critic_params = init_actor_critic(
-        key, obs_size, action_size, _actor(cfg, action_size), _critic(cfg))
+    nets = ac.init_networks(key, obs_size, action_size, cfg, hp)
     log_alpha = jnp.log(jnp.asarray(hp.alpha_init, jnp.float32))
-    opt_a, opt_c, opt_t = _optimisers(hp)
-    return SACState(
-        actor_params=actor_params,
-        critic_params=critic_params,
-        target_critic_params=critic_params,
-        log_alpha=log_alpha,
-        actor_opt_state=opt_a.init(actor_params),
-        critic_opt_state=opt_c.init(critic_params),
-        alpha_opt_state=opt_t.init(log_alpha),
-    )
+    return SACState(**nets, target_critic_params=nets["critic_params"], log_alpha=log_alpha,
+                    alpha_opt_state=optax.adam(hp.lr_alpha).init(log_alpha))
 
 
 def act(state: SACState, obs, key, cfg: SACConfig, hp: SACParams, *, step=None,
         deterministic: bool = False) -> jax.Array:
     """Action in [-1, 1]: a tanh-Gaussian sample, or ``tanh(mean)`` if deterministic."""
     del hp, step
-    action_size = _action_size(state)
-    mean, log_std = _actor(cfg, action_size).apply(state.actor_params, obs)
+    mean, log_std = ac.actor(cfg, state.action_size).apply(state.actor_params, obs)
     if deterministic:
         return jnp.tanh(mean)
     return sample_tanh_gaussian(mean, log_std, key)[0]
 
 
-def _action_size(state: SACState) -> int:
-    mlp = state.actor_params["params"]["MLP_0"]
-    last = max(mlp, key=lambda name: int(name.split("_")[-1]))
-    return mlp[last]["kernel"].shape[-1] // 2
-
-
 def critic_target(target_critic_params, actor_params, log_alpha, batch: Batch, key,
                   cfg: SACConfig, hp: SACParams, action_size: int) -> jax.Array:
     """Soft TD target ``y`` (stop-gradient), shape ``[B]``."""
-    mean, log_std = _actor(cfg, action_size).apply(actor_params, batch.next_obs)
+    mean, log_std = ac.actor(cfg, action_size).apply(actor_params, batch.next_obs)
     next_action, next_log_prob = sample_tanh_gaussian(mean, log_std, key)
-    next_q = _critic(cfg).apply(target_critic_params, batch.next_obs, next_action)
+    next_q = ac.critic(cfg).apply(target_critic_params, batch.next_obs, next_action)
     next_v = jnp.min(next_q, axis=-1) - jnp.exp(log_alpha) * next_log_prob
-    y = batch.reward + hp.gamma * (1.0 - batch.terminated) * next_v
-    return jax.lax.stop_gradient(y)
+    return ac.td_target(batch, hp.gamma, next_v)
 
 
 def critic_loss(critic_params, target_critic_params, actor_params, log_alpha, batch: Batch,
@@ -135,9 +97,7 @@ def critic_loss(critic_params, target_critic_params, actor_params, log_alpha, ba
     """``sum_i mean_b SmoothL1(Q_i(s, a) - y)``; aux: ``q_mean``."""
     y = critic_target(target_critic_params, actor_params, log_alpha, batch, key, cfg, hp,
                       action_size)
-    q = _critic(cfg).apply(critic_params, batch.obs, batch.action)
-    per_critic = jnp.mean(optax.huber_loss(q, y[..., None], delta=1.0), axis=0)
-    return jnp.sum(per_critic), {"q_mean": jnp.mean(q)}
+    return ac.twin_critic_loss(critic_params, batch, y, cfg)
 
 
 def actor_loss(actor_params, critic_params, log_alpha, batch: Batch, key, cfg: SACConfig,
@@ -148,9 +108,9 @@ def actor_loss(actor_params, critic_params, log_alpha, batch: Batch, key, cfg: S
     ``fit`` = ``mean(-min_i Q_i(s, a~))``, the policy loss without the entropy term
     (the ``actor_fit`` switch criterion).
     """
-    mean, log_std = _actor(cfg, action_size).apply(actor_params, batch.obs)
+    mean, log_std = ac.actor(cfg, action_size).apply(actor_params, batch.obs)
     action, log_prob = sample_tanh_gaussian(mean, log_std, key)
-    min_q = jnp.min(_critic(cfg).apply(critic_params, batch.obs, action), axis=-1)
+    min_q = jnp.min(ac.critic(cfg).apply(critic_params, batch.obs, action), axis=-1)
     alpha = jax.lax.stop_gradient(jnp.exp(log_alpha))
     loss = jnp.mean(alpha * log_prob - min_q)
     return loss, {"log_prob": jnp.mean(log_prob), "fit": jnp.mean(-min_q)}
@@ -171,26 +131,22 @@ def update(state: SACState, batch: Batch, key, cfg: SACConfig, hp: SACParams):
         raise ValueError(f"SAC update expects a leading axis of {STEPS_PER_UPDATE}, "
                          f"got batch.reward.shape={batch.reward.shape}")
     batch = jax.tree.map(lambda x: x[0], batch)
-    action_size = batch.action.shape[-1]
+    action_size = state.action_size
     k_critic, k_actor = jax.random.split(key)
-    opt_a, opt_c, opt_t = _optimisers(hp)
+    opt_a, opt_c = ac.optimisers(hp)
 
-    (c_loss, c_aux), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(
-        state.critic_params, state.target_critic_params, state.actor_params, state.log_alpha,
-        batch, k_critic, cfg, hp, action_size)
-    c_updates, critic_opt_state = opt_c.update(c_grads, state.critic_opt_state)
-    critic_params = optax.apply_updates(state.critic_params, c_updates)
+    (c_loss, c_aux), critic_params, critic_opt_state = ac.gradient_step(
+        critic_loss, opt_c, state.critic_params, state.critic_opt_state,
+        state.target_critic_params, state.actor_params, state.log_alpha, batch, k_critic,
+        cfg, hp, action_size, has_aux=True)
+    (a_loss, a_aux), actor_params, actor_opt_state = ac.gradient_step(
+        actor_loss, opt_a, state.actor_params, state.actor_opt_state,
+        critic_params, state.log_alpha, batch, k_actor, cfg, action_size, has_aux=True)
+    _, log_alpha, alpha_opt_state = ac.gradient_step(
+        alpha_loss, optax.adam(hp.lr_alpha), state.log_alpha, state.alpha_opt_state,
+        a_aux["log_prob"], -float(action_size))
 
-    (a_loss, a_aux), a_grads = jax.value_and_grad(actor_loss, has_aux=True)(
-        state.actor_params, critic_params, state.log_alpha, batch, k_actor, cfg, action_size)
-    a_updates, actor_opt_state = opt_a.update(a_grads, state.actor_opt_state)
-    actor_params = optax.apply_updates(state.actor_params, a_updates)
-
-    t_grad = jax.grad(alpha_loss)(state.log_alpha, a_aux["log_prob"], -float(action_size))
-    t_updates, alpha_opt_state = opt_t.update(t_grad, state.alpha_opt_state)
-    log_alpha = optax.apply_updates(state.log_alpha, t_updates)
-
-    new_state = SACState(
+    new_state = state.replace(
         actor_params=actor_params,
         critic_params=critic_params,
         target_critic_params=polyak(state.target_critic_params, critic_params, hp.tau),

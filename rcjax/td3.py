@@ -7,40 +7,39 @@ actor loss ``-Q_1(s, pi(s))``, applied (with the Polyak update of both targets)
 once every ``policy_delay`` critic steps.
 
 One call of :func:`update` is one full delay cycle: ``policy_delay`` critic steps,
-then one actor step and the target update. The Adam optimisers are rebuilt from
-the per-run learning rates in :class:`TD3Params` on every call (vmappable).
+then one actor step and the target update. The critic, the Adam optimisers
+(from the per-run learning rates in :class:`TD3Params`, vmappable) and the
+critic loss are those of :mod:`rcjax.actor_critic`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
 
-from rcjax.networks import DeterministicActor, TwinCritic, compute_dtype, init_actor_critic, polyak
+from rcjax import actor_critic as ac
+from rcjax.networks import DeterministicActor, polyak
 from rcjax.types import Batch
 
 
 @dataclass(frozen=True)
-class TD3Config:
-    """Static (shape-defining) settings."""
+class TD3Config(ac.ActorCriticConfig):
+    """Static (shape-defining) settings: ``hidden``, ``matmul_dtype`` and the delay."""
 
-    hidden: tuple[int, ...] = (256, 256)
-    matmul_dtype: str = "float32"  # or "bfloat16": the layers' compute dtype (params float32)
+    actor_type: ClassVar[type[DeterministicActor]] = DeterministicActor
     policy_delay: int = 2
 
 
 @struct.dataclass
-class TD3Params:
-    """Per-run hyper-parameters (float32 scalar leaves; vmappable)."""
+class TD3Params(ac.ActorCriticParams):
+    """Per-run hyper-parameters: ``gamma``, ``tau``, ``lr_actor``, ``lr_critic``, and
+    the exploration and target-smoothing noise (float32 scalar leaves; vmappable)."""
 
-    gamma: float = 0.99
-    tau: float = 0.995  # target <- tau * target + (1 - tau) * online (paper convention)
-    lr_actor: float = 3e-4
-    lr_critic: float = 3e-4
     expl_noise_start: float = 0.1
     expl_noise_end: float = 0.1
     expl_noise_steps: float = 0.0  # linear start -> end over these env steps; 0: constant
@@ -56,6 +55,7 @@ class TD3State:
     target_critic_params: dict
     actor_opt_state: optax.OptState
     critic_opt_state: optax.OptState
+    action_size: int = struct.field(pytree_node=False)  # the actor's; static, not a leaf
 
 
 def steps_per_update(cfg: TD3Config) -> int:
@@ -63,39 +63,12 @@ def steps_per_update(cfg: TD3Config) -> int:
     return cfg.policy_delay
 
 
-def _actor(cfg: TD3Config, action_size: int) -> DeterministicActor:
-    return DeterministicActor(cfg.hidden, action_size, compute_dtype(cfg.matmul_dtype))
-
-
-def _critic(cfg: TD3Config) -> TwinCritic:
-    return TwinCritic(cfg.hidden, compute_dtype(cfg.matmul_dtype))
-
-
-def _optimisers(hp: TD3Params):
-    return optax.adam(hp.lr_actor), optax.adam(hp.lr_critic)
-
-
-def _action_size(actor_params) -> int:
-    mlp = actor_params["params"]["MLP_0"]
-    last = max(mlp, key=lambda name: int(name.split("_")[-1]))
-    return mlp[last]["kernel"].shape[-1]
-
-
-def init(
-    key: jax.Array, obs_size: int, action_size: int, cfg: TD3Config, hp: TD3Params
-) -> TD3State:
+def init(key: jax.Array, obs_size: int, action_size: int, cfg: TD3Config,
+         hp: TD3Params) -> TD3State:
     """Fresh networks; targets are copies of the online networks."""
-    actor_params, critic_params = init_actor_critic(
-        key, obs_size, action_size, _actor(cfg, action_size), _critic(cfg))
-    opt_a, opt_c = _optimisers(hp)
-    return TD3State(
-        actor_params=actor_params,
-        target_actor_params=actor_params,
-        critic_params=critic_params,
-        target_critic_params=critic_params,
-        actor_opt_state=opt_a.init(actor_params),
-        critic_opt_state=opt_c.init(critic_params),
-    )
+    nets = ac.init_networks(key, obs_size, action_size, cfg, hp)
+    return TD3State(**nets, target_actor_params=nets["actor_params"],
+                    target_critic_params=nets["critic_params"])
 
 
 def exploration_sigma(hp: TD3Params, step) -> jax.Array:
@@ -110,7 +83,7 @@ def exploration_sigma(hp: TD3Params, step) -> jax.Array:
 def act(state: TD3State, obs, key, cfg: TD3Config, hp: TD3Params, *, step,
         deterministic: bool = False) -> jax.Array:
     """``clip(pi(s) + N(0, sigma(step)), -1, 1)``, or ``pi(s)`` if deterministic."""
-    action = _actor(cfg, _action_size(state.actor_params)).apply(state.actor_params, obs)
+    action = ac.actor(cfg, state.action_size).apply(state.actor_params, obs)
     if deterministic:
         return action
     noise = exploration_sigma(hp, step) * jax.random.normal(key, action.shape, action.dtype)
@@ -121,7 +94,7 @@ def target_action(target_actor_params, next_obs, key, cfg: TD3Config, hp: TD3Par
                   action_size: int) -> jax.Array:
     """Smoothed target action ``clip(pi_targ(s') + clip(sigma~ eps, -c, c), -1, 1)``,
     ``eps = jax.random.normal(key, a.shape)``."""
-    action = _actor(cfg, action_size).apply(target_actor_params, next_obs)
+    action = ac.actor(cfg, action_size).apply(target_actor_params, next_obs)
     eps = jax.random.normal(key, action.shape, action.dtype)
     noise = jnp.clip(hp.target_noise * eps, -hp.noise_clip, hp.noise_clip)
     return jnp.clip(action + noise, -1.0, 1.0)
@@ -131,9 +104,8 @@ def critic_target(target_critic_params, target_actor_params, batch: Batch, key,
                   cfg: TD3Config, hp: TD3Params, action_size: int) -> jax.Array:
     """TD target ``y = r + gamma (1 - terminated) min_i Q_targ_i(s', a')`` (stop-gradient)."""
     next_action = target_action(target_actor_params, batch.next_obs, key, cfg, hp, action_size)
-    next_q = jnp.min(_critic(cfg).apply(target_critic_params, batch.next_obs, next_action), -1)
-    y = batch.reward + hp.gamma * (1.0 - batch.terminated) * next_q
-    return jax.lax.stop_gradient(y)
+    next_q = jnp.min(ac.critic(cfg).apply(target_critic_params, batch.next_obs, next_action), -1)
+    return ac.td_target(batch, hp.gamma, next_q)
 
 
 def critic_loss(critic_params, target_critic_params, target_actor_params, batch: Batch, key,
@@ -141,15 +113,13 @@ def critic_loss(critic_params, target_critic_params, target_actor_params, batch:
     """``sum_i mean_b SmoothL1(Q_i(s, a) - y)``; aux: ``q_mean``."""
     y = critic_target(target_critic_params, target_actor_params, batch, key, cfg, hp,
                       action_size)
-    q = _critic(cfg).apply(critic_params, batch.obs, batch.action)
-    per_critic = jnp.mean(optax.huber_loss(q, y[..., None], delta=1.0), axis=0)
-    return jnp.sum(per_critic), {"q_mean": jnp.mean(q)}
+    return ac.twin_critic_loss(critic_params, batch, y, cfg)
 
 
 def actor_loss(actor_params, critic_params, batch: Batch, cfg: TD3Config, action_size: int):
     """``mean(-Q_1(s, pi(s)))`` (paper eq. td3_actor_loss)."""
-    action = _actor(cfg, action_size).apply(actor_params, batch.obs)
-    return jnp.mean(-_critic(cfg).apply(critic_params, batch.obs, action)[..., 0])
+    action = ac.actor(cfg, action_size).apply(actor_params, batch.obs)
+    return jnp.mean(-ac.critic(cfg).apply(critic_params, batch.obs, action)[..., 0])
 
 
 def update(state: TD3State, batch: Batch, key, cfg: TD3Config, hp: TD3Params):
@@ -163,29 +133,27 @@ def update(state: TD3State, batch: Batch, key, cfg: TD3Config, hp: TD3Params):
     if batch.reward.shape[0] != cfg.policy_delay:
         raise ValueError(f"TD3 update expects a leading axis of {cfg.policy_delay}, "
                          f"got batch.reward.shape={batch.reward.shape}")
-    action_size = batch.action.shape[-1]
-    opt_a, opt_c = _optimisers(hp)
+    action_size = state.action_size
+    opt_a, opt_c = ac.optimisers(hp)
 
     def critic_step(carry, xs):
         params, opt_state = carry
         sub_batch, k = xs
-        (loss, aux), grads = jax.value_and_grad(critic_loss, has_aux=True)(
-            params, state.target_critic_params, state.target_actor_params, sub_batch, k,
-            cfg, hp, action_size)
-        updates, opt_state = opt_c.update(grads, opt_state)
-        return (optax.apply_updates(params, updates), opt_state), (loss, aux["q_mean"])
+        (loss, aux), params, opt_state = ac.gradient_step(
+            critic_loss, opt_c, params, opt_state, state.target_critic_params,
+            state.target_actor_params, sub_batch, k, cfg, hp, action_size, has_aux=True)
+        return (params, opt_state), (loss, aux["q_mean"])
 
     keys = jax.random.split(key, cfg.policy_delay)
     (critic_params, critic_opt_state), (c_losses, q_means) = jax.lax.scan(
         critic_step, (state.critic_params, state.critic_opt_state), (batch, keys))
 
     last = jax.tree.map(lambda x: x[-1], batch)
-    a_loss, a_grads = jax.value_and_grad(actor_loss)(
-        state.actor_params, critic_params, last, cfg, action_size)
-    a_updates, actor_opt_state = opt_a.update(a_grads, state.actor_opt_state)
-    actor_params = optax.apply_updates(state.actor_params, a_updates)
+    a_loss, actor_params, actor_opt_state = ac.gradient_step(
+        actor_loss, opt_a, state.actor_params, state.actor_opt_state, critic_params, last, cfg,
+        action_size)
 
-    new_state = TD3State(
+    new_state = state.replace(
         actor_params=actor_params,
         target_actor_params=polyak(state.target_actor_params, actor_params, hp.tau),
         critic_params=critic_params,

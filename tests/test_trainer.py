@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import envs
-from rcjax import sac, td3
+from rcjax import actor_critic, sac, td3
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
 from rcjax.train import train
@@ -55,7 +55,7 @@ def run(exp, chunks=None):
 def q_values(exp, ts, obs, action, run=0):
     """Both critics' Q at (obs, action) for run ``run``."""
     agent = jax.tree.map(lambda x: x[run], ts.agent)
-    critic = ALGOS[exp.train.algo]._critic(exp.train.agent)  # the algorithm's own network
+    critic = actor_critic.critic(exp.train.agent)  # the algorithm's own network
     return critic.apply(agent.critic_params, jnp.asarray(obs, jnp.float32),
                         jnp.asarray(action, jnp.float32))
 
