@@ -8,14 +8,15 @@ learning rates on every call, which is free because Adam's state does not depend
 on the learning rate: a sweep of learning rates stays one vmapped program.
 
 :func:`gradient_step` is the one ``loss -> grads -> optimiser update -> apply``
-of every update.
+of every update; :class:`Algorithm` names what the trainer calls on an
+algorithm (the modules :mod:`rcjax.sac` and :mod:`rcjax.td3`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +25,28 @@ from flax import struct
 
 from rcjax.networks import Actor, TwinCritic, compute_dtype
 from rcjax.types import Batch
+
+
+@runtime_checkable
+class Algorithm(Protocol):
+    """What the trainer calls on an algorithm: ``cfg`` is its static config
+    (hashable, shapes the program), ``hp`` its per-run hyper-parameters
+    (pytree leaves, vmapped), ``state`` its networks and optimiser states."""
+
+    def steps_per_update(self, cfg) -> int:
+        """Leading length of the batch ``update`` expects (its gradient steps)."""
+
+    def init(self, key: jax.Array, obs_size: int, action_size: int, cfg, hp) -> Any:
+        """A fresh state."""
+
+    def act(self, state, obs: jax.Array, key: jax.Array, cfg, hp, *, step,
+            deterministic: bool = False) -> jax.Array:
+        """An action in ``[-1, 1]^action_size`` at env step ``step``."""
+
+    def update(self, state, batch: Batch, key: jax.Array, cfg, hp) -> tuple[Any, dict]:
+        """``(state, metrics)`` after ``steps_per_update(cfg)`` gradient steps on
+        ``batch`` (``[steps, B, ...]``); the float32 scalar metrics include
+        ``actor_fit_loss``, the ``actor_fit`` switch criterion."""
 
 
 @dataclass(frozen=True)

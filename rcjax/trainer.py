@@ -28,8 +28,9 @@ from jax.sharding import PartitionSpec as P
 from envs.core import Env, EnvState
 from rcjax import buffer as rb
 from rcjax import curriculum, sac, td3
+from rcjax.actor_critic import Algorithm
 
-ALGORITHMS = {"sac": sac, "td3": td3}
+ALGORITHMS: dict[str, Algorithm] = {"sac": sac, "td3": td3}
 
 
 @dataclass(frozen=True)

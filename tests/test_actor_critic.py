@@ -1,5 +1,6 @@
 """The parts SAC and TD3 share: the gradient step against closed-form SGD and
-Adam steps, and the state's action size."""
+Adam steps, the state's action size, and the algorithm protocol the trainer
+relies on."""
 
 import jax
 import jax.numpy as jnp
@@ -37,6 +38,11 @@ def test_gradient_step_without_aux_returns_the_loss_and_carries_the_optimiser_st
     loss, new, _ = ac.gradient_step(lambda p, t: jnp.sum((p - t) ** 2), opt, new, state, target)
     np.testing.assert_allclose(loss, 2.99**2, rtol=1e-6)
     np.testing.assert_allclose(new, [2.98], rtol=1e-5)
+
+
+@pytest.mark.parametrize("algo", [sac, td3])
+def test_sac_and_td3_are_algorithms(algo):
+    assert isinstance(algo, ac.Algorithm)
 
 
 @pytest.mark.parametrize("algo, cfg, hp", [(sac, sac.SACConfig(hidden=(8,)), sac.SACParams()),
