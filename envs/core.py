@@ -1,10 +1,11 @@
 """The environment contract (SPEC section 3).
 
-Every environment is a plain Python object with static attributes
-(``name``, ``observation_size``, ``action_size``, ``episode_length``) and two
-pure, jittable, vmappable functions::
+Every environment subclasses :class:`Env` and has static attributes
+(``name``, ``observation_size``, ``action_size``, ``episode_length``) and
+three pure, jittable, vmappable functions::
 
     reset(key) -> EnvState
+    prepare(state) -> EnvState  # before every step; Env's own returns the state as it is
     step(state, action) -> EnvState
 
 Actions live in ``[-1, 1]^action_size``. ``step`` sets ``truncated`` when the
@@ -51,6 +52,12 @@ class Env(Protocol):
     episode_length: int
 
     def reset(self, key: jax.Array) -> EnvState: ...
+
+    def prepare(self, state: EnvState) -> EnvState:
+        """The state ready to act on, called before every ``step``: this one as
+        it is. An env whose states need work first overrides it (the ManiSkill
+        tasks reset their host envs lazily here, ``envs/maniskill/tasks.py``)."""
+        return state
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState: ...
 

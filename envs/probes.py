@@ -10,10 +10,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from envs.core import EnvState, action_effort, initial_state, next_state
+from envs.core import Env, EnvState, action_effort, initial_state, next_state
 
 
-class ConstantReward:
+class ConstantReward(Env):
     """Reward 1 every step. With ``terminal=True`` each episode is one step and
     ends in a terminal: Q = 1. With ``terminal=False`` it is truncated after
     ``episode_length`` steps and the learner must bootstrap: Q = 1 / (1 - gamma).
@@ -38,7 +38,7 @@ class ConstantReward:
         )
 
 
-class ActionReward:
+class ActionReward(Env):
     """One-step episodes with ``r_base = a`` and ``r_aux = -|a|``: the critic must
     learn ``Q(s, a) = (1 - w) a - w |a|``, and the actor a = 1 for w < 0.5."""
 
@@ -58,7 +58,7 @@ class ActionReward:
         )
 
 
-class TwoStep:
+class TwoStep(Env):
     """Two steps (observation 0, then 1), reward 1 on the second only, then a
     terminal: Q(s=0) = gamma and Q(s=1) = 1 for every action."""
 

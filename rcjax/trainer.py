@@ -161,8 +161,7 @@ def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, rando
     def one_step(carry, xs):
         env_state, pool_index, episode = carry
         k, step = xs
-        if hasattr(env, "prepare"):  # host envs reset lazily, see envs/maniskill/tasks.py
-            env_state = env.prepare(env_state)
+        env_state = env.prepare(env_state)  # host envs reset lazily, see envs/maniskill/tasks.py
         if random_actions:
             action = jax.random.uniform(k, (env.action_size,), minval=-1.0, maxval=1.0)
         else:

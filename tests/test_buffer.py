@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs.core import initial_state, next_state
+from envs.core import Env, initial_state, next_state
 from rcjax import buffer as rb
 from rcjax import curriculum, sac, td3, trainer
 from rcjax.config import resolve
@@ -324,7 +324,7 @@ def test_64_mobile_robot_runs_of_1m_rows_fit_one_80gb_card():
     assert runs * capacity * naive_bytes_per_row(178, 2) > card  # ~93 GB did not fit
 
 
-class RandomWalk:
+class RandomWalk(Env):
     """A cheap env with a fresh random observation every step, random
     terminations and 5-step time limits: the trainer's rows to check."""
 

@@ -246,7 +246,7 @@ class DMCData:
 # --------------------------------------------------------------------------
 
 
-class DMCEnv:
+class DMCEnv(core.Env):
     """An MJX port of one dm_control suite task; see the module docstring."""
 
     domain: ClassVar[str]  # dm_control.suite.<domain>

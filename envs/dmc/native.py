@@ -291,7 +291,7 @@ def close_all() -> None:
         sim.close()
 
 
-class NativeEnv:
+class NativeEnv(core.Env):
     """A DM Control task on MuJoCo C (``envs.make(name, physics="mujoco")``).
 
     The env contract of ``envs.core`` plus the MJX ports' comparison hooks

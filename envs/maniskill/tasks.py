@@ -35,7 +35,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import host
-from envs.core import EnvState, initial_state, next_state
+from envs.core import Env, EnvState, initial_state, next_state
 from envs.maniskill import bridge
 
 
@@ -73,7 +73,7 @@ def aux_terms(action, prev_action, qvel, prev_qvel) -> dict:
     }
 
 
-class ManiSkillEnv:
+class ManiSkillEnv(Env):
     """One of ``TASKS`` behind the env contract (``envs.core``)."""
 
     def __init__(self, name: str, episode_length: int = 50, ignore_terminations: bool = True,

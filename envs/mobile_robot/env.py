@@ -83,7 +83,7 @@ def _pick_cell(key, masks):
     return jax.random.categorical(key, logits)
 
 
-class MobileRobot:
+class MobileRobot(core.Env):
     """The paper's MobileRobot navigation task (see the module docstring).
 
     Keyword arguments (all static):
