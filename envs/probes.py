@@ -10,10 +10,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from envs.core import EnvState, action_effort, initial_state, next_state
+from envs.core import Env, EnvState, action_effort, initial_state, next_state
 
 
-class _Probe:
+class _Probe(Env):
     """One observation and one action dimension; an episode starts at ``first_obs``."""
 
     observation_size = 1

@@ -61,17 +61,22 @@ class TwinCritic(nn.Module):
         return ensemble(self.hidden, 1, self.dtype)(x)[..., 0, :]
 
 
-class GaussianActor(nn.Module):
+class Actor(nn.Module):
+    """A policy over ``[-1, 1]^action_size`` on ``hidden`` ReLU layers; the
+    subclasses are its heads."""
+
+    hidden: Sequence[int]
+    action_size: int
+    dtype: Any = None
+
+
+class GaussianActor(Actor):
     """Pre-tanh Gaussian policy head: returns ``(mean, log_std)``, each ``[..., action_size]``.
 
     ``log_std`` is squashed smoothly into ``[LOG_STD_MIN, LOG_STD_MAX] = [-5, 2]``
     by ``min + (max - min) * (tanh(x) + 1) / 2`` (SpinningUp / CleanRL style), so
     it has a gradient everywhere and the std stays in ``[0.0067, 7.4]``.
     """
-
-    hidden: Sequence[int]
-    action_size: int
-    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -80,12 +85,8 @@ class GaussianActor(nn.Module):
         return mean, squash_log_std(raw)
 
 
-class DeterministicActor(nn.Module):
+class DeterministicActor(Actor):
     """TD3 policy: ``tanh(MLP(obs))`` in ``[-1, 1]^action_size``."""
-
-    hidden: Sequence[int]
-    action_size: int
-    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
@@ -98,16 +99,6 @@ MATMUL_DTYPES = {"float32": None, "bfloat16": jnp.bfloat16}
 def compute_dtype(matmul_dtype: str):
     """The layers' ``dtype`` for a config's ``matmul_dtype`` name."""
     return MATMUL_DTYPES[matmul_dtype]
-
-
-def init_actor_critic(key: jax.Array, obs_size: int, action_size: int, actor: nn.Module,
-                      critic: nn.Module):
-    """Fresh ``(actor_params, critic_params)`` for SAC and TD3: one key each,
-    split from ``key``, initialised on a zero observation (and action)."""
-    k_actor, k_critic = jax.random.split(key)
-    obs = jnp.zeros((1, obs_size), jnp.float32)
-    act = jnp.zeros((1, action_size), jnp.float32)
-    return actor.init(k_actor, obs), critic.init(k_critic, obs, act)
 
 
 def squash_log_std(raw: jax.Array) -> jax.Array:

@@ -28,8 +28,9 @@ from jax.sharding import PartitionSpec as P
 from envs.core import Env, EnvState
 from rcjax import buffer as rb
 from rcjax import curriculum, sac, td3
+from rcjax.actor_critic import Algorithm
 
-ALGORITHMS = {"sac": sac, "td3": td3}
+ALGORITHMS: dict[str, Algorithm] = {"sac": sac, "td3": td3}
 
 
 @dataclass(frozen=True)
@@ -160,8 +161,7 @@ def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, rando
     def one_step(carry, xs):
         env_state, pool_index, episode = carry
         k, step = xs
-        if hasattr(env, "prepare"):  # host envs reset lazily, see envs/maniskill/tasks.py
-            env_state = env.prepare(env_state)
+        env_state = env.prepare(env_state)  # host envs reset lazily, see envs/maniskill/tasks.py
         if random_actions:
             action = jax.random.uniform(k, (env.action_size,), minval=-1.0, maxval=1.0)
         else:
