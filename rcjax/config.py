@@ -23,7 +23,7 @@ import envs
 from rcjax import curriculum, sac, td3
 from rcjax.defaults import flat_defaults
 from rcjax.networks import MATMUL_DTYPES
-from rcjax.trainer import HParams, TrainConfig, default_reset_pool
+from rcjax.trainer import ALGORITHMS, HParams, TrainConfig, default_reset_pool
 
 
 class ConfigError(ValueError):
@@ -39,7 +39,7 @@ ENV_OPTIONS = {key: k for k, f in envs.FAMILIES.items() for key in f.options}
 
 # The keys with named values, each from the module that implements them.
 CHOICES = {
-    "algo": ("sac", "td3"),
+    "algo": tuple(ALGORITHMS),
     "curriculum": curriculum.MODES,
     "switch": curriculum.SWITCHES,
     "anneal": curriculum.SCHEDULES,
