@@ -130,8 +130,11 @@ def test_report_means_the_last_steps_then_seeds(tmp_path):
     text = open(path).read()
     assert "Shortened" not in text
     std = np.std([5.5, 15.5], ddof=1)  # 7.071
-    assert f"| walker-run | 10.500 ± {std:.3f} | 110.500 ± {std:.3f} |" in text
-    assert "| walker-run | 2.500 ± 3.536 | 52.500 ± 3.536 |" in text
+    # 6,000 of walker-run's 2M steps: every cell says it is shortened.
+    assert f"| walker-run | 10.500 ± {std:.3f}* | 110.500 ± {std:.3f}* |" in text
+    assert "| walker-run | 2.500 ± 3.536* | 52.500 ± 3.536* |" in text
+    assert "Cells marked * are shortened runs: 6,000 of the protocol's 2,000,000 steps per run." \
+        in text
     # No success rate on DM Control: no row and no plot.
     assert text.split("## success_rate")[1].strip() == "No run logs it."
     assert os.path.exists(tmp_path / "synthetic" / "r_base.png")
@@ -170,7 +173,8 @@ def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path,
     finals = [np.mean([float(r["r_base"]) for r in rows
                        if r["seed"] == s and int(r["step"]) > 300]) for s in ("0", "1")]
     text = open(reproduce.report(exp, root)).read()
-    assert f"| probe-action | {np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f} |" in text
+    # 500 of the probe family's 20,000 steps: marked shortened.
+    assert f"| probe-action | {np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}* |" in text
 
 
 def test_a_misspelt_key_in_a_config_fails_in_one_line(tmp_path, monkeypatch, capsys):
@@ -193,7 +197,7 @@ def test_a_partial_experiment_reports_what_has_run_and_names_the_rest(tmp_path):
     text = open(reproduce.report(exp, str(tmp_path))).read()
     assert "Not run yet (1, left out): cheetah-run/A." in text
     assert "**Shortened**: runs of 1,000 steps or fewer are averaged over the whole run" in text
-    assert "| walker-run | 2.000 ± 0.000 |" in text
+    assert "| walker-run | 2.000 ± 0.000* |" in text
 
 
 def test_a_joint_program_trains_both_jobs_and_the_report_splits_them(tmp_path):
@@ -215,7 +219,7 @@ def test_a_joint_program_trains_both_jobs_and_the_report_splits_them(tmp_path):
         finals = [np.mean([float(r["r_base"]) for r in rows if r["seed"] == s
                            and r["curriculum"] == mode and int(r["step"]) > 300])
                   for s in ("0", "1")]
-        cells.append(f"{np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}")
+        cells.append(f"{np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}*")
     assert f"| probe-action | {cells[0]} | {cells[1]} |" in text
 
 
@@ -233,7 +237,7 @@ def test_jobs_run_programs_side_by_side_with_the_same_results(tmp_path, capsys):
     for job in ("A", "B"):
         run_dir = exp.run_dir(root, "probe-action", job)
         assert f"finished: {run_dir}" in out
-        assert os.path.getsize(os.path.join(run_dir, "train.log")) > 0
+        assert os.path.getsize(os.path.join(run_dir, "output.log")) > 0
         assert reproduce._last_step(run_dir) == 300
     same = [open(os.path.join(exp.run_dir(r, "probe-action", "B"), "metrics.csv")).read()
             for r in (root, str(tmp_path / "alone"))]
@@ -284,9 +288,9 @@ def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
                 {"chunk": 1, "step": 1000, "run": i, "seed": 0, "w_target": w,
                  "r_w_target": w} for i, w in enumerate(ws)])
     text = open(reproduce.report(exp, str(tmp_path))).read()
-    assert "| walker-run | 0.5 | 0.500 ± 0.000 (paper 0.45 ± 0.00) | 0.500 ± 0.000 |" in text
-    assert "| mobile-robot | 0.25 | 0.250 ± 0.000 | 0.250 ± 0.000 |" in text
-    assert "| mobile-robot | 0.75 | 0.750 ± 0.000 (paper 0.12 ± 0.15) | 0.750 ± 0.000 |" in text
+    assert "| walker-run | 0.5 | 0.500 ± 0.000* (paper 0.45 ± 0.00) | 0.500 ± 0.000* |" in text
+    assert "| mobile-robot | 0.25 | 0.250 ± 0.000* | 0.250 ± 0.000* |" in text
+    assert "| mobile-robot | 0.75 | 0.750 ± 0.000* (paper 0.12 ± 0.15) | 0.750 ± 0.000* |" in text
     table = reproduce.load("fig_rc_improve").paper
     assert table["values"]["finger-spin"] == {"TD3": "0.46 ± 0.00", "RC-TD3": "0.77 ± 0.05",
                                               "SAC": "0.44 ± 0.00", "RC-SAC": "0.83 ± 0.00"}

@@ -237,7 +237,7 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
 
 def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int = 1) -> int:
     """Trains every unfinished program, ``jobs`` at a time (each its own process;
-    with several, each one's output goes to ``<run_dir>/train.log``), after
+    with several, each one's output goes to ``<run_dir>/output.log``), after
     printing the estimated wall time; returns how many failed."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
@@ -292,7 +292,7 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         log = None
         if jobs > 1:
             os.makedirs(run_dir, exist_ok=True)
-            log = open(os.path.join(run_dir, "train.log"), "a")
+            log = open(os.path.join(run_dir, "output.log"), "a")
         running.append((run_dir, subprocess.Popen(cmd, env=env, stdout=log, stderr=log), log))
         if jobs == 1:
             reap(block=True)
@@ -452,16 +452,23 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
             if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
                 missing.append(run_dir)
                 continue
+            protocol = _protocol_steps(exp, env, program)
             for one in read_runs(run_dir, exp.metrics).values():
                 job = (program.jobs[one["curriculum"]] if len(program.jobs) > 1
                        else next(iter(program.jobs.values())))
                 g = groups.setdefault((env, job, one["w_target"]),
                                       {"final": defaultdict(list), "curves": defaultdict(list),
-                                       "step": one["step"], "total": int(one["step"][-1])})
+                                       "step": one["step"], "total": int(one["step"][-1]),
+                                       "protocol": protocol})
                 for m in exp.metrics:
                     g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
                     g["curves"][m].append(one[m])
     return groups, missing
+
+
+def _protocol_steps(exp: Experiment, env: str, program: Program) -> int:
+    """The steps per run the experiment's config gives this program."""
+    return _program("", exp.program_overrides(env, program) + ["run_dir=unused"])[3]
 
 
 def table(exp: Experiment, groups: dict, metric: str) -> str:
@@ -484,7 +491,8 @@ def table(exp: Experiment, groups: dict, metric: str) -> str:
                     continue
                 per_job[job].append(mean)
                 theirs = exp.paper_cell(metric, env, job, w)
-                cells.append(f"{mean:.3f} ± {std:.3f}"
+                short = "*" if g["total"] < g["protocol"] else ""
+                cells.append(f"{mean:.3f} ± {std:.3f}{short}"
                              + (f" (paper {theirs})" if theirs is not None else ""))
             if any(cells):
                 lines.append(f"| {env} | " + (f"{w:g} | " if len(ws) > 1 else "")
@@ -551,6 +559,11 @@ def report(exp: Experiment, root: str) -> str:
     if totals[0] <= exp.last_steps:
         lines += [f"**Shortened**: runs of {totals[0]:,} steps or fewer are averaged over "
                   f"the whole run, not over the paper's last {exp.last_steps:,} steps.", ""]
+    short = sorted({(g["total"], g["protocol"]) for g in groups.values()
+                    if g["total"] < g["protocol"]})
+    if short:
+        lines += ["Cells marked * are shortened runs: " + "; ".join(
+            f"{t:,} of the protocol's {p:,} steps per run" for t, p in short) + ".", ""]
     if missing:
         lines += [f"Not run yet ({len(missing)}, left out): "
                   + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
@@ -582,11 +595,11 @@ def main(argv=None) -> int:
         s.add_argument("experiment")
         s.add_argument("--root", default="runs/paper")
         s.add_argument("--env", nargs="+", default=None, help="only these of its envs")
+        s.add_argument("--only", nargs="+", default=None, metavar="PROGRAM",
+                       help="only these programs: their labels (SAC+RC-SAC) or jobs")
         if cmd == "run":
             s.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                            help="rcjax.train overrides for every job (e.g. total_steps=200000)")
-            s.add_argument("--only", nargs="+", default=None, metavar="PROGRAM",
-                           help="only these programs: their labels (SAC+RC-SAC) or jobs")
             s.add_argument("--jobs", type=int, default=1,
                            help="programs in flight at once, each its own process")
             s.add_argument("--dry-run", action="store_true")
@@ -596,7 +609,7 @@ def main(argv=None) -> int:
             for n in names():
                 print(f"{n:28s} {load(n).title}")
             return 0
-        exp = subset(load(args.experiment), args.env, getattr(args, "only", None))
+        exp = subset(load(args.experiment), args.env, args.only)
         if args.cmd == "run":
             return 1 if run(exp, args.root, args.set, args.dry_run, args.jobs) else 0
         print(report(exp, args.root))
