@@ -183,6 +183,9 @@ def resolve(flat: dict) -> Experiment:
     env = envs.make(env_name, **env_kwargs)
     total_steps = _int("total_steps", s["total_steps"], 1)
     train = _train_config(s, algo, modes, env.episode_length)
+    if total_steps % train.chunk_steps:
+        raise ConfigError(f"total_steps={total_steps} must be a multiple of "
+                          f"chunk_steps={train.chunk_steps}")
     if total_steps < train.prefill_steps:
         raise ConfigError(f"total_steps={total_steps} is shorter than "
                           f"prefill_steps={train.prefill_steps}")
@@ -269,9 +272,6 @@ def _agent_config(s: dict, algo: str):
 def _train_config(s: dict, algo: str, modes: list[str], episode_length: int) -> TrainConfig:
     """The static training config; the dataclasses' own checks become ConfigErrors."""
     chunk_steps = _int("chunk_steps", s["chunk_steps"], 1)
-    if _int("total_steps", s["total_steps"], 1) % chunk_steps:
-        raise ConfigError(f"total_steps={s['total_steps']} must be a multiple of "
-                          f"chunk_steps={chunk_steps}")
     agent_cfg = _agent_config(s, algo)
     try:
         cur_cfg = curriculum.CurriculumConfig(

@@ -208,7 +208,7 @@ def _update_bar(bar, steps: int, m: dict) -> None:
 def summary(exp: Experiment, history: dict, last_steps: int = 50_000) -> str:
     """Per run: the mean over the last ``last_steps`` steps (the paper's result)."""
     n = max(1, min(len(history["r_base"]), math.ceil(last_steps / exp.train.chunk_steps)))
-    mode = exp.settings["curriculum"]
+    mode = exp.train.curriculum.mode  # the runs' own where the curriculum is swept
     lines = [f"{'run':>4} {'seed':>4} {'w_target':>8} {'r_base':>8} {'r_w_target':>10} "
              f"{'phase':>5} {'t_switch':>9} {'curriculum':>10}"]
     for i, run in enumerate(exp.runs):

@@ -83,3 +83,10 @@ def test_the_baseline_trains_on_w_target_from_the_start_and_the_curriculum_switc
     table = summary(exp, joint).splitlines()
     assert table[0].split()[-1] == "curriculum"
     assert [line.split()[-1] for line in table[1:]] == ["rc", "none", "rc", "none"]
+
+
+def test_a_one_mode_list_is_that_mode_and_the_summary_names_it(trained):
+    exp = resolve(flat_defaults(**TINY, curriculum=["none"]))
+    assert exp.train.curriculum.mode == "none" and exp.num_runs == 2
+    rows = summary(exp, trained["none"][1]).splitlines()[1:]
+    assert [line.split()[-1] for line in rows] == ["none", "none"]

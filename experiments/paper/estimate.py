@@ -56,12 +56,16 @@ def load_rates(results_dir: str = RESULTS_DIR) -> list[Rate]:
 def rate(rates: list[Rate], device: str, env: str, physics: str | None,
          runs: int) -> Rate | None:
     """The aggregate rate of ``runs`` runs on ``device``, interpolated; None
-    where nothing of that (device, env, physics) was measured. The newest
-    record of each N wins (files are read in name order, dates in the names)."""
-    by_n = {r.runs: r for r in rates
-            if r.device == device and r.env == env and r.physics == physics}
-    if not by_n:
+    where nothing of that (device, env, physics) was measured. Several records
+    of one N are averaged (rate and compile time)."""
+    same: dict[int, list[Rate]] = {}
+    for r in rates:
+        if r.device == device and r.env == env and r.physics == physics:
+            same.setdefault(r.runs, []).append(r)
+    if not same:
         return None
+    by_n = {n: Rate(device, env, physics, n, sum(r.agent_steps_per_s for r in rs) / len(rs),
+                    sum(r.compile_s for r in rs) / len(rs)) for n, rs in same.items()}
     ns = sorted(by_n)
     lo = max([n for n in ns if n <= runs], default=ns[0])
     hi = min([n for n in ns if n >= runs], default=ns[-1])

@@ -30,8 +30,8 @@ import os
 import re
 import subprocess
 import sys
-import time
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -264,41 +264,25 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
     memory = {"XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_MEM_FRACTION"}
     if jobs > 1 and not memory & set(env):
         env["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"  # K programs share the card
-    failed, running = 0, []
 
-    def reap(block: bool) -> None:
-        nonlocal failed
-        for item in list(running):
-            run_dir, proc, log = item
-            if (proc.wait() if block else proc.poll()) is None:
-                continue
-            running.remove(item)
-            if log is not None:
-                log.close()
-            if proc.returncode != 0:
-                failed += 1
-                print(f"failed: {run_dir}", file=sys.stderr, flush=True)
-            elif jobs > 1:
-                print(f"finished: {run_dir}", flush=True)
-            if block:
-                return
-
-    for run_dir, cmd in cmds:
-        while len(running) >= jobs:
-            reap(block=False)
-            if len(running) >= jobs:
-                time.sleep(1.0)
+    def one(run_dir: str, cmd: list[str]) -> bool:
+        """Runs one program; True where it failed."""
         print(" ".join(cmd[1:]), flush=True)
-        log = None
-        if jobs > 1:
-            os.makedirs(run_dir, exist_ok=True)
-            log = open(os.path.join(run_dir, "output.log"), "a")
-        running.append((run_dir, subprocess.Popen(cmd, env=env, stdout=log, stderr=log), log))
         if jobs == 1:
-            reap(block=True)
-    while running:
-        reap(block=True)
-    return failed
+            code = subprocess.run(cmd, env=env).returncode
+        else:
+            os.makedirs(run_dir, exist_ok=True)
+            with open(os.path.join(run_dir, "output.log"), "a") as log:
+                code = subprocess.run(cmd, env=env, stdout=log, stderr=log).returncode
+        if code != 0:
+            print(f"failed: {run_dir}", file=sys.stderr, flush=True)
+        elif jobs > 1:
+            print(f"finished: {run_dir}", flush=True)
+        return code != 0
+
+    # Threads only wait on the processes: the programs run side by side.
+    with ThreadPoolExecutor(jobs) as pool:
+        return sum(pool.map(lambda item: one(*item), cmds))
 
 
 def _parse(args) -> dict:
@@ -315,7 +299,6 @@ def _program(run_dir: str, args) -> tuple[str, str | None, int, int]:
         done = _last_step(run_dir)
     else:
         settings, done = flat_defaults(**flat), 0
-    settings.pop("resume", None)
     settings["resume"] = None
     cfg = resolve(settings)
     return (cfg.env_name, cfg.env_kwargs.get("physics"), cfg.num_runs,
