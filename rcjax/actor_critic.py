@@ -33,6 +33,9 @@ class Algorithm(Protocol):
     (hashable, shapes the program), ``hp`` its per-run hyper-parameters
     (pytree leaves, vmapped), ``state`` its networks and optimiser states."""
 
+    Config: type  # the static config's class (an ActorCriticConfig)
+    Params: type  # the per-run leaves' class (an ActorCriticParams)
+
     def steps_per_update(self, cfg) -> int:
         """Leading length of the batch ``update`` expects (its gradient steps)."""
 

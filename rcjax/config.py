@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from rcjax import curriculum, sac, td3
+from rcjax import curriculum
 from rcjax.defaults import flat_defaults
 from rcjax.networks import MATMUL_DTYPES
 from rcjax.trainer import ALGORITHMS, HParams, TrainConfig, default_reset_pool
@@ -49,12 +49,12 @@ CHOICES = {
 _YAML_DEFAULTS = flat_defaults()
 
 # Leaf hyper-parameters: one value or a list (a sweep axis, vmapped).
-AGENT_LEAVES = {"sac": [f.name for f in dataclasses.fields(sac.SACParams)],
-                "td3": [f.name for f in dataclasses.fields(td3.TD3Params)]}
+AGENT_LEAVES = {name: [f.name for f in dataclasses.fields(a.Params)]
+                for name, a in ALGORITHMS.items()}
 # ``rc`` is set per run by the ``curriculum`` key (a sweep axis: ``curriculum=[rc,none]``).
 CURRICULUM_LEAVES = [f.name for f in dataclasses.fields(curriculum.CurriculumParams)
                      if f.name != "rc"]
-LEAVES = sorted(set(AGENT_LEAVES["sac"]) | set(AGENT_LEAVES["td3"]) | set(CURRICULUM_LEAVES))
+LEAVES = sorted(set().union(*AGENT_LEAVES.values(), CURRICULUM_LEAVES))
 
 # Everything else the CLI takes (one value each): the rest of conf/config.yaml.
 STATIC_KEYS = [k for k in _YAML_DEFAULTS if k not in LEAVES]
@@ -264,9 +264,9 @@ def _agent_config(s: dict, algo: str):
     hidden = tuple(_int("hidden", h, 1) for h in hidden)
     matmul_dtype = _one_of("matmul_dtype", s["matmul_dtype"])
     policy_delay = _int("policy_delay", s["policy_delay"], 1)  # TD3's; checked for both
-    if algo == "sac":
-        return sac.SACConfig(hidden=hidden, matmul_dtype=matmul_dtype)
-    return td3.TD3Config(hidden=hidden, matmul_dtype=matmul_dtype, policy_delay=policy_delay)
+    given = {"hidden": hidden, "matmul_dtype": matmul_dtype, "policy_delay": policy_delay}
+    cls = ALGORITHMS[algo].Config
+    return cls(**{f.name: given[f.name] for f in dataclasses.fields(cls)})
 
 
 def _train_config(s: dict, algo: str, modes: list[str], episode_length: int) -> TrainConfig:
@@ -322,8 +322,7 @@ def _runs(s: dict, algo: str, sweep: dict[str, list]) -> tuple[list, list, HPara
     def stacked(cls, names):
         return cls(**{n: jnp.asarray([r[n] for r in rows], jnp.float32) for n in names})
 
-    params_cls = sac.SACParams if algo == "sac" else td3.TD3Params
-    hparams = HParams(agent=stacked(params_cls, AGENT_LEAVES[algo]),
+    hparams = HParams(agent=stacked(ALGORITHMS[algo].Params, AGENT_LEAVES[algo]),
                       curriculum=stacked(curriculum.CurriculumParams, CURRICULUM_LEAVES + ["rc"]),
                       active=jnp.ones(len(rows), jnp.float32))
     return runs, seeds, hparams

@@ -45,6 +45,9 @@ class SACParams(ac.ActorCriticParams):
     alpha_init: float = 1.0
 
 
+Config, Params = SACConfig, SACParams  # the names the trainer's Algorithm table reads
+
+
 @struct.dataclass
 class SACState:
     actor_params: dict

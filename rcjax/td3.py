@@ -47,6 +47,9 @@ class TD3Params(ac.ActorCriticParams):
     noise_clip: float = 0.5
 
 
+Config, Params = TD3Config, TD3Params  # the names the trainer's Algorithm table reads
+
+
 @struct.dataclass
 class TD3State:
     actor_params: dict
