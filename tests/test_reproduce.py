@@ -275,6 +275,21 @@ def test_the_estimate_interpolates_the_measured_rates_log_log():
     assert reproduce._hours(13.0 * 3600) == "13.0 h"
 
 
+def test_the_estimate_takes_the_programs_own_algorithm_where_measured():
+    """A TD3 record is used for a TD3 program; with none, SAC's stands in and
+    the estimate says so."""
+    rates = [estimate.Rate("card", "walker-run", "mujoco", 1, 100.0, 2.0, "sac"),
+             estimate.Rate("card", "walker-run", "mujoco", 1, 50.0, 4.0, "td3")]
+    assert estimate.rate(rates, "card", "walker-run", "mujoco", 1, "td3").agent_steps_per_s == 50.0
+    assert estimate.rate(rates, "card", "walker-run", "mujoco", 1, "sac").agent_steps_per_s == 100.0
+    r = estimate.rate(rates[:1], "card", "walker-run", "mujoco", 1, "td3")
+    assert (r.agent_steps_per_s, r.algo) == (100.0, "sac")
+    todo = [("/unused", ["env=walker-run", "algo=td3", "total_steps=1000", "chunk_steps=100",
+                         "prefill_steps=100", "run_dir=/unused"])]
+    lines = reproduce.estimate_lines(todo, 1, rates=rates[:1], device="card")
+    assert lines[-1] == "no rate of their own algorithm for: walker-run td3 (timed as sac)"
+
+
 def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
     exp = reproduce.Experiment(
         name="beside", title="Beside", envs=("walker-run", "mobile-robot"),

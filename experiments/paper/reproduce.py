@@ -290,8 +290,8 @@ def _parse(args) -> dict:
     return {k: yaml.safe_load(v) for k, v in (a.split("=", 1) for a in args)}
 
 
-def _program(run_dir: str, args) -> tuple[str, str | None, int, int]:
-    """(env, physics or None, runs, steps left per run) of a program to run."""
+def _program(run_dir: str, args) -> tuple[str, str | None, int, int, str]:
+    """(env, physics or None, runs, steps left per run, algo) of a program to run."""
     flat = _parse(args)
     if "resume" in flat:
         with open(os.path.join(run_dir, "config.yaml")) as f:
@@ -302,7 +302,7 @@ def _program(run_dir: str, args) -> tuple[str, str | None, int, int]:
     settings["resume"] = None
     cfg = resolve(settings)
     return (cfg.env_name, cfg.env_kwargs.get("physics"), cfg.num_runs,
-            cfg.total_steps - done)
+            cfg.total_steps - done, cfg.train.algo)
 
 
 def _worker_share(run_dir: str, args, jobs: int) -> list[str]:
@@ -324,14 +324,16 @@ def estimate_lines(todo, jobs: int, rates=None, device: str | None = None) -> li
         d = jax.devices()[0]
         device = getattr(d, "device_kind", d.platform)
     rates = estimate.load_rates() if rates is None else rates
-    seconds, unknown = [], []
+    seconds, unknown, borrowed = [], [], set()
     for run_dir, args in todo:
-        env, physics, runs, steps = _program(run_dir, args)
-        r = estimate.rate(rates, device, env, physics, runs)
+        env, physics, runs, steps, algo = _program(run_dir, args)
+        r = estimate.rate(rates, device, env, physics, runs, algo)
         if r is None:
             unknown.append(f"{env}" + (f" ({physics})" if physics else "") + f" x{runs}")
         else:
             seconds.append(estimate.program_seconds(r, runs, steps))
+            if r.algo != algo:
+                borrowed.add(f"{env} {algo} (timed as {r.algo})")
     lines = [f"{len(todo)} program(s) to run, {jobs} at a time, on {device}."]
     if seconds:
         total = sum(seconds)
@@ -341,6 +343,8 @@ def estimate_lines(todo, jobs: int, rates=None, device: str | None = None) -> li
                      + (f", about {_hours(parallel)} with {jobs} at a time if they do not "
                         "slow each other" if jobs > 1 else "")
                      + " (rates: experiments/bench/results)")
+    if borrowed:
+        lines.append(f"no rate of their own algorithm for: {', '.join(sorted(borrowed))}")
     if unknown:
         lines.append(f"no measured rate on {device} for: {', '.join(sorted(set(unknown)))} "
                      "(python -m experiments.bench.bench_agent_steps adds one)")
