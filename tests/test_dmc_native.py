@@ -18,6 +18,9 @@ import csv
 import functools
 import os
 import signal
+import subprocess
+import sys
+import tempfile
 
 import chex
 import jax
@@ -227,6 +230,38 @@ def test_a_dead_worker_is_one_clear_error():
     with pytest.raises(HostEnvError, match=r"physics=mujoco worker 1 \(cheetah-run, pid \d+\) "
                                            r"died \(exit code -9\)"):
         sim._call(sim._procs, [("step", (0, 0))] * 2)
+
+
+_HOLDS_A_BUFFER = """
+import sys, envs
+sim = envs.make("cheetah-run", physics="mujoco", workers=2).sim
+sim._start(2)
+sim._reserve(8)
+sim._call(sim._procs, [("step", (0, 0))] * 2)
+print("ready", flush=True)
+sys.stdin.read()
+"""
+
+
+def _buffer_files() -> set[str]:
+    dirs = [d for d in ("/dev/shm", tempfile.gettempdir()) if os.path.isdir(d)]
+    return {os.path.join(d, f) for d in dirs for f in os.listdir(d) if f.startswith("rcjax-")}
+
+
+def test_a_killed_host_leaves_no_shared_buffer_behind():
+    """The rows the workers share are in an anonymous file, gone with its
+    last process: a host killed with its workers attached leaves no file."""
+    before = _buffer_files()
+    proc = subprocess.Popen([sys.executable, "-c", _HOLDS_A_BUFFER], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True, env={**os.environ,
+                                                                   "JAX_PLATFORMS": "cpu"})
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        assert _buffer_files() <= before
+    finally:
+        proc.kill()
+        proc.wait()
+    assert _buffer_files() <= before
 
 
 # ------------------------------------------------------------ the action term

@@ -148,7 +148,7 @@ class HostSim:
         self.layout = native_host.Layout(self.nstate, self.nu, fields, params)
         self._lock = threading.Lock()
         self._procs: list[host.WorkerProcess] = []
-        self._capacity, self._path, self._views = 0, None, None
+        self._capacity, self._path, self._fd, self._views = 0, None, None, None
         self._cost: dict[tuple[str, int, bool], float] = {}  # seconds per call (_spread)
         self._calls = 0
 
@@ -158,19 +158,26 @@ class HostSim:
         if n <= self._capacity:
             return
         capacity = max(n, 2 * self._capacity, 8)
-        fd, path = tempfile.mkstemp(prefix=f"rcjax-{self.domain}-",
-                                    dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+        if hasattr(os, "memfd_create"):
+            # An anonymous file: the workers open it through this process's fd
+            # table, and it is gone with the last process that maps it, even
+            # when this one is killed.
+            fd = os.memfd_create(f"rcjax-{self.domain}")
+            path = f"/proc/{os.getpid()}/fd/{fd}"
+        else:
+            fd, path = tempfile.mkstemp(prefix=f"rcjax-{self.domain}-")
         os.ftruncate(fd, self.layout.nbytes(capacity))
-        os.close(fd)
         buffer = np.memmap(path, np.uint8, "r+", shape=(self.layout.nbytes(capacity),))
         self._call(self._procs, [("attach", (path, capacity))] * len(self._procs))
         self._drop_buffer()
-        self._capacity, self._path = capacity, path
+        self._capacity, self._path, self._fd = capacity, path, fd
         self._views = self.layout.views(buffer, capacity)
 
     def _drop_buffer(self) -> None:
         if self._path is not None:
-            os.unlink(self._path)  # the maps stay valid until dropped
+            os.close(self._fd)  # the maps stay valid until dropped
+            if not self._path.startswith("/proc/"):
+                os.unlink(self._path)
             self._path = None
 
     def _start(self, k: int) -> None:
