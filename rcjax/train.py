@@ -300,18 +300,18 @@ _STARTED = time.time()
 
 def _forget_hydra_outputs() -> None:
     """Removes what Hydra wrote for a run that failed before it began (its
-    ``.hydra/`` files and log, made by this process), and the run directory if
+    ``.hydra`` record and log, made by this process), and the run directory if
     that leaves it empty: a bad value leaves nothing behind."""
     from hydra.core.hydra_config import HydraConfig
 
     out = HydraConfig.get().runtime.output_dir
-    mine = [os.path.join(out, ".hydra", f) for f in ("config.yaml", "hydra.yaml",
-                                                      "overrides.yaml")]
+    subdir = os.path.join(out, HydraConfig.get().output_subdir)
+    mine = [os.path.join(subdir, f) for f in ("config.yaml", "hydra.yaml", "overrides.yaml")]
     mine.append(os.path.join(out, f"{HydraConfig.get().job.name}.log"))
     for path in mine:
         if os.path.isfile(path) and os.path.getmtime(path) >= _STARTED - 1:
             os.remove(path)
-    for d in (os.path.join(out, ".hydra"), out):
+    for d in (subdir, os.path.join(out, ".hydra"), out):
         if os.path.isdir(d) and not os.listdir(d) and not os.path.samefile(d, os.getcwd()):
             os.rmdir(d)
 
@@ -329,6 +329,10 @@ def main() -> None:
     if not OmegaConf.has_resolver("rcjax_run_dir"):
         OmegaConf.register_new_resolver("rcjax_run_dir",
                                         lambda resume, run_dir: resume or run_dir)
+    if not OmegaConf.has_resolver("rcjax_hydra_subdir"):
+        OmegaConf.register_new_resolver(
+            "rcjax_hydra_subdir",
+            lambda resume, now: ".hydra" if resume is None else f".hydra/resume-{now}")
 
     @hydra.main(config_path="conf", config_name="config", version_base=None)
     def entry(cfg) -> None:

@@ -40,8 +40,17 @@ def test_train_writes_config_metrics_tensorboard_and_checkpoints(tmp_path):
 def test_resume_continues_from_the_last_checkpoint(tmp_path):
     run_dir = tmp_path / "run"
     assert cli(*TINY, "total_steps=300", f"run_dir={run_dir}").returncode == 0
+    first_record = (run_dir / ".hydra" / "overrides.yaml").read_text()
+    bad = cli(f"resume={run_dir}", "total_steps=500", "w_target=0.3")
+    assert bad.returncode == 2 and "resume takes its config from" in bad.stderr
     out = cli(f"resume={run_dir}", "total_steps=500")
     assert out.returncode == 0, out.stderr
+    # Hydra's record of the first run stays; the resume's is beside it, the
+    # failed one's is gone.
+    assert (run_dir / ".hydra" / "overrides.yaml").read_text() == first_record
+    resumes = [d for d in os.listdir(run_dir / ".hydra") if d.startswith("resume-")]
+    assert len(resumes) == 1
+    assert "total_steps=500" in (run_dir / ".hydra" / resumes[0] / "overrides.yaml").read_text()
     rows = read_csv(run_dir / "metrics.csv")
     assert [int(r["chunk"]) for r in rows] == [1, 2, 3, 4, 5]
     assert [int(r["step"]) for r in rows] == [100, 200, 300, 400, 500]

@@ -74,4 +74,5 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
-  output_subdir: .hydra
+  # A resume writes its own record beside the first run's instead of over it.
+  output_subdir: ${rcjax_hydra_subdir:${resume},${now:%Y%m%d-%H%M%S}}
