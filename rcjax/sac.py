@@ -45,9 +45,6 @@ class SACParams(ac.ActorCriticParams):
     alpha_init: float = 1.0
 
 
-Config, Params = SACConfig, SACParams  # the names the trainer's Algorithm table reads
-
-
 @struct.dataclass
 class SACState:
     actor_params: dict
@@ -58,6 +55,9 @@ class SACState:
     critic_opt_state: optax.OptState
     alpha_opt_state: optax.OptState
     action_size: int = struct.field(pytree_node=False)  # the actor's; static, not a leaf
+
+
+Config, Params = SACConfig, SACParams  # the names the trainer's Algorithm table reads
 
 
 def steps_per_update(cfg: SACConfig) -> int:

@@ -47,9 +47,6 @@ class TD3Params(ac.ActorCriticParams):
     noise_clip: float = 0.5
 
 
-Config, Params = TD3Config, TD3Params  # the names the trainer's Algorithm table reads
-
-
 @struct.dataclass
 class TD3State:
     actor_params: dict
@@ -59,6 +56,9 @@ class TD3State:
     actor_opt_state: optax.OptState
     critic_opt_state: optax.OptState
     action_size: int = struct.field(pytree_node=False)  # the actor's; static, not a leaf
+
+
+Config, Params = TD3Config, TD3Params  # the names the trainer's Algorithm table reads
 
 
 def steps_per_update(cfg: TD3Config) -> int:
