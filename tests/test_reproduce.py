@@ -197,7 +197,7 @@ def test_a_partial_experiment_reports_what_has_run_and_names_the_rest(tmp_path):
     text = open(reproduce.report(exp, str(tmp_path))).read()
     assert "Not run yet (1, left out): cheetah-run/A." in text
     assert "**Shortened**: runs of 1,000 steps or fewer are averaged over the whole run" in text
-    assert "| walker-run | 2.000 ± 0.000* |" in text
+    assert "| walker-run | 2.000 (1 seed)* |" in text
 
 
 def test_a_joint_program_trains_both_jobs_and_the_report_splits_them(tmp_path):
@@ -303,9 +303,9 @@ def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
                 {"chunk": 1, "step": 1000, "run": i, "seed": 0, "w_target": w,
                  "r_w_target": w} for i, w in enumerate(ws)])
     text = open(reproduce.report(exp, str(tmp_path))).read()
-    assert "| walker-run | 0.5 | 0.500 ± 0.000* (paper 0.45 ± 0.00) | 0.500 ± 0.000* |" in text
-    assert "| mobile-robot | 0.25 | 0.250 ± 0.000* | 0.250 ± 0.000* |" in text
-    assert "| mobile-robot | 0.75 | 0.750 ± 0.000* (paper 0.12 ± 0.15) | 0.750 ± 0.000* |" in text
+    assert "| walker-run | 0.5 | 0.500 (1 seed)* (paper 0.45 ± 0.00) | 0.500 (1 seed)* |" in text
+    assert "| mobile-robot | 0.25 | 0.250 (1 seed)* | 0.250 (1 seed)* |" in text
+    assert "| mobile-robot | 0.75 | 0.750 (1 seed)* (paper 0.12 ± 0.15) | 0.750 (1 seed)* |" in text
     table = reproduce.load("fig_rc_improve").paper
     assert table["values"]["finger-spin"] == {"TD3": "0.46 ± 0.00", "RC-TD3": "0.77 ± 0.05",
                                               "SAC": "0.44 ± 0.00", "RC-SAC": "0.83 ± 0.00"}

@@ -415,9 +415,10 @@ def final_value(step: np.ndarray, values: np.ndarray, last_steps: int) -> float:
 
 
 def mean_std(values) -> tuple[float, float, int]:
-    """Mean and sample standard deviation (ddof 1; 0 for one seed) over seeds."""
+    """Mean and sample standard deviation (ddof 1; NaN for one seed, which has
+    no spread to report) over seeds."""
     v = np.asarray(values, np.float64)
-    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0, len(v)
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else float("nan"), len(v)
 
 
 def smooth(y: np.ndarray, window: int) -> np.ndarray:
@@ -479,7 +480,8 @@ def table(exp: Experiment, groups: dict, metric: str) -> str:
                 per_job[job].append(mean)
                 theirs = exp.paper_cell(metric, env, job, w)
                 short = "*" if g["total"] < g["protocol"] else ""
-                cells.append(f"{mean:.3f} ± {std:.3f}{short}"
+                spread = f" ± {std:.3f}" if n > 1 else " (1 seed)"
+                cells.append(f"{mean:.3f}{spread}{short}"
                              + (f" (paper {theirs})" if theirs is not None else ""))
             if any(cells):
                 lines.append(f"| {env} | " + (f"{w:g} | " if len(ws) > 1 else "")
