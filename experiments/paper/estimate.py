@@ -1,7 +1,7 @@
 """How long a sweep of programs takes, from the benchmarks' measured rates.
 
-``bench_agent_steps`` and ``bench_suite`` record, per card, env, physics and
-run count N (and algorithm), the aggregate agent-steps/s of N vmapped runs at the paper's
+``bench_agent_steps`` and ``bench_suite`` record, per card, env, physics,
+algorithm and run count N, the aggregate agent-steps/s of N vmapped runs at the paper's
 protocol (``experiments/bench/results/``). A program of N runs and ``steps``
 steps each takes ``N * steps / rate(N)`` plus its compile; ``rate`` is
 interpolated log-log between the measured N (held at the nearest end outside
@@ -63,10 +63,10 @@ def rate(rates: list[Rate], device: str, env: str, physics: str | None,
     used where there are any, else another algorithm's: the result's ``algo``
     says whose."""
     matching = [r for r in rates if r.device == device and r.env == env and r.physics == physics]
-    own = [r for r in matching if r.algo == algo]
     if not matching:
         return None
-    used = algo if own else sorted({r.algo for r in matching})[0]
+    algos = {r.algo for r in matching}
+    used = algo if algo in algos else sorted(algos)[0]
     same: dict[int, list[Rate]] = {}
     for r in matching:
         if r.algo == used:
