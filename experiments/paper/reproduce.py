@@ -498,6 +498,7 @@ def plot(exp: Experiment, groups: dict, metric: str, path: str) -> bool:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
 
     panels = sorted({(env, w) for (env, _, w), g in groups.items()
                      if np.isfinite(np.asarray(g["final"][metric])).all()},
@@ -521,6 +522,7 @@ def plot(exp: Experiment, groups: dict, metric: str, path: str) -> bool:
             ax.fill_between(x, mean - std, mean + std, alpha=0.2)
         ax.set_title(env if len({p[1] for p in panels}) == 1 else f"{env}, w_target {w:g}")
         ax.set_xlabel("env steps")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 200k, 1M: full counts overlap
         ax.set_ylabel(metric)
     for ax in list(axes.flat)[len(panels):]:
         ax.axis("off")
