@@ -728,34 +728,34 @@ def test_physics_setting_is_checked():
 
 
 @pytest.mark.parametrize("name", ["walker-run", "cheetah-run"])
-def test_early_exit_line_search_gives_the_same_trajectories(name):
+def test_early_exit_line_search_steps_as_the_scan_does(name):
     """The early-exit line search runs the same iterates as MJX's scan: with
-    dm_control's settings, vmapped rollouts agree to float32 rounding."""
+    dm_control's settings, one step from the same states agrees to float32
+    rounding, at every state of a 20-step vmapped rollout."""
     scan, early = (envs.make(name, line_search=loop) for loop in ("scan", "early_exit"))
     assert envs.make(name).line_search == "early_exit"  # faithful's default
     assert envs.make(name, physics="fast").line_search == "scan"
     rng = np.random.default_rng(1)
     actions = jnp.asarray(rng.uniform(-1, 1, (20, 3, scan.action_size)), jnp.float32)
     keys = jax.random.split(jax.random.PRNGKey(3), 3)
-    # One reset for both (cheetah's settles with the default early exit, which
-    # check_cheetah_settling holds to MuJoCo C): the steps are what differ.
-    # Only walker's tolerance needs the newer emitter; cheetah compiles faster
-    # with conftest's older one and stays well inside it (below).
+    # Walker's rounding is the larger with the older fusion emitter that
+    # conftest.py selects; cheetah compiles faster with it and stays well inside.
     opts = {**FAST_COMPILE, **(NEW_EMITTER if name == "walker-run" else {})}
     start = jax.jit(jax.vmap(early.reset)).lower(keys).compile(opts)(keys)
 
-    def rollout(env):
-        def run(s, actions):
-            return jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a),) * 2, s, actions)[1]
+    def rollout(s, actions):
+        return jax.lax.scan(lambda s, a: (jax.vmap(scan.step)(s, a),) * 2, s, actions)[1]
 
-        return jax.jit(run).lower(start, actions).compile(opts)(start, actions)
-
-    want, got = rollout(scan), rollout(early)
-    # Same iterates; XLA compiles the two loop bodies apart, so float32
-    # rounding may differ: walker's qvel by 2e-4 of 40 at this optimisation
-    # level (bit-identical at the default level; 1.8e-3 with the older
-    # fusion emitter, which conftest.py uses elsewhere); cheetah's not at all
-    # with the newer emitter and its qvel by 1.7e-5 with the older one.
+    want = jax.jit(rollout).lower(start, actions).compile(opts)(start, actions)
+    # Each step from the state the scan rollout was in: compared one step at
+    # a time, so rounding (which XLA's two loop bodies, and the CPU it runs
+    # on, may do differently) is not amplified by the walker's chaotic
+    # contacts over the rollout.
+    before = jax.tree.map(lambda s0, w: jnp.concatenate([s0[None], w[:-1]]), start, want)
+    flat = jax.tree.map(lambda x: x.reshape((x.shape[0] * x.shape[1], *x.shape[2:])),
+                        (before, actions))
+    step = jax.jit(jax.vmap(early.step)).lower(*flat).compile(opts)
+    got = jax.tree.map(lambda x: x.reshape((*actions.shape[:2], *x.shape[1:])), step(*flat))
     for got_x, want_x, what in ((got.data.physics.qpos, want.data.physics.qpos, "qpos"),
                                 (got.data.physics.qvel, want.data.physics.qvel, "qvel"),
                                 (got.obs, want.obs, "obs"), (got.r_base, want.r_base, "r_base")):
