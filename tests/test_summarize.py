@@ -4,6 +4,7 @@ rcjax's own logger writes it."""
 import sys
 
 import numpy as np
+import pytest
 
 from experiments.paper import summarize
 from rcjax.logger import MetricsLog
@@ -38,3 +39,18 @@ def test_cli_prints_one_line_per_run(tmp_path, monkeypatch, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[1:] == ["  run 0 seed 3 w_target 0.25 step 125000 phase 1: 3.000",
                          "  run 1 seed 4 w_target 0.75 step 125000 phase 1: 13.000"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--window", "0"], "window=0: must be at least 1 env step"),
+    (["--key", "r_bse"], "key='r_bse' is not a column of"),
+])
+def test_bad_window_or_column_is_a_one_line_error(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.setattr(sys, "argv", ["summarize", _log(tmp_path), *args])
+    with pytest.raises(SystemExit) as e:
+        summarize.main()
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert message in err
+    if "key=" in message:
+        assert "r_base" in err and "r_aux" in err  # the allowed columns are named
