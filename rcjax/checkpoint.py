@@ -45,7 +45,8 @@ class Checkpointer:
         """Restores into the structure, shapes and dtypes of ``like``: the
         checkpoint ``chunks_done`` or, by default, the newest one that reads
         (one that does not, e.g. truncated on disk, is named in one line on
-        stderr and the one before it is taken)."""
+        stderr and the one before it is taken). Running out of memory while
+        restoring is an error of its own: the checkpoint is not passed over."""
         if chunks_done is not None:
             return chunks_done, self._restore(like, chunks_done)
         steps = sorted(self.manager.all_steps(), reverse=True)
@@ -55,6 +56,13 @@ class Checkpointer:
             try:
                 return step, self._restore(like, step)
             except Exception as e:  # orbax and tensorstore raise many kinds
+                if _out_of_memory(e):
+                    # Not the checkpoint's fault: passing over it to an older one
+                    # would drop the chunks after that one.
+                    raise CheckpointError(
+                        f"restoring checkpoint {step} under {self.directory} ran out of "
+                        f"memory ({_first_line(e)}); the checkpoint is kept: free memory "
+                        f"(fewer programs on the card) and resume again") from None
                 print(f"rcjax: checkpoint {step} under {self.directory} cannot be read "
                       f"({type(e).__name__}: {_first_line(e)})", file=sys.stderr, flush=True)
         raise CheckpointError(f"no checkpoint under {self.directory} can be read (tried "
@@ -100,6 +108,12 @@ class RunDirLock:
 
     def __exit__(self, *exc):
         self.lock.release()
+
+
+def _out_of_memory(e: Exception) -> bool:
+    text = str(e)
+    return isinstance(e, MemoryError) or "RESOURCE_EXHAUSTED" in text or \
+        "out of memory" in text.lower()
 
 
 def _first_line(e: Exception) -> str:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -63,6 +64,25 @@ def test_a_checkpoint_that_cannot_be_read_is_named_and_passed_over(tmp_path, cap
     with pytest.raises(CheckpointError, match="no checkpoint under .* can be read") as e:
         Checkpointer(str(tmp_path)).restore({"x": jnp.zeros(3)})
     assert "\n" not in str(e.value)
+
+
+def test_running_out_of_memory_while_restoring_passes_over_no_checkpoint(tmp_path,
+                                                                          monkeypatch):
+    # A full card is not a broken checkpoint: taking checkpoint 1 instead of 2
+    # would drop the chunks after 1 from metrics.csv on resume.
+    ckpt = Checkpointer(str(tmp_path))
+    ckpt.save(1, {"x": jnp.ones(3)})
+    ckpt.save(2, {"x": jnp.ones(3) * 2})
+    ckpt.wait()
+    def full(self, like, step):
+        raise jax.errors.JaxRuntimeError(
+            "RESOURCE_EXHAUSTED: Out of memory while trying to allocate 4.00GiB\nmore")
+    monkeypatch.setattr(Checkpointer, "_restore", full)
+    with pytest.raises(CheckpointError, match="restoring checkpoint 2 under .* ran out of "
+                       "memory .*the checkpoint is kept") as e:
+        Checkpointer(str(tmp_path)).restore({"x": jnp.zeros(3)})
+    assert "\n" not in str(e.value)
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["1", "2"]
 
 
 TINY = ["env=probe-action", "hidden=[16]", "batch_size=16", "buffer_capacity=1000",
