@@ -293,6 +293,15 @@ def _main(cfg) -> None:
               f"{', '.join(str(i) for i in failed)}; see the 'failed' column of "
               f"{os.path.join(run_dir, 'metrics.csv')}", file=sys.stderr)
         raise SystemExit(3)
+    if _chunks_done(run_dir) < exp.total_steps // exp.train.chunk_steps:
+        raise SystemExit(130)  # stopped by Ctrl-C, checkpointed: the shell's code for SIGINT
+
+
+def _chunks_done(run_dir: str) -> int:
+    if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
+        return 0
+    chunks = read_history(run_dir, 1).get("chunk")
+    return int(np.max(chunks)) if chunks is not None and np.size(chunks) else 0
 
 
 _STARTED = time.time()

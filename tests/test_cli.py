@@ -111,7 +111,7 @@ def test_ctrl_c_checkpoints_the_last_chunk_and_resume_finishes(tmp_path):
         time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 0, err
+    assert proc.returncode == 130, err  # stopped early: the shell's code for SIGINT
     assert f"resume={run_dir}" in err
     chunks = len(read_csv(metrics))
     assert sorted(int(p) for p in os.listdir(run_dir / "checkpoints")) == [chunks]

@@ -246,6 +246,59 @@ def test_jobs_run_programs_side_by_side_with_the_same_results(tmp_path, capsys):
         reproduce.run(exp, root, jobs=0)
 
 
+def test_a_program_that_stopped_before_its_first_checkpoint_starts_afresh(tmp_path, capsys):
+    # As one that ran out of device memory while it started: config.yaml and
+    # a log are there, no checkpoint, so there is nothing to resume.
+    exp = reproduce.Experiment(name="fresh", title="Fresh", envs=("probe-action",),
+                               jobs={"A": ()}, common=TINY)
+    root = str(tmp_path)
+    run_dir = exp.run_dir(root, "probe-action", "A")
+    os.makedirs(os.path.join(run_dir, "checkpoints"))
+    with open(os.path.join(run_dir, "config.yaml"), "w") as f:
+        yaml.safe_dump({"total_steps": 300}, f)
+    assert reproduce.commands(exp, root, ["total_steps=300"])[0][1][-1] == f"run_dir={run_dir}"
+    assert reproduce.run(exp, root, ["total_steps=300"]) == 0
+    assert f"starting {run_dir} afresh: it stopped before its first checkpoint" in \
+        capsys.readouterr().err
+    assert reproduce._last_step(run_dir) == 300
+    assert reproduce.commands(exp, root, ["total_steps=300"])[0][1] is None
+
+
+def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path, monkeypatch,
+                                                                      capsys):
+    import signal
+    import threading
+    import time
+    from types import SimpleNamespace
+
+    exp = reproduce.Experiment(name="stop", title="Stop", envs=("probe-action",),
+                               jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)},
+                               common=TINY)
+    started = []
+
+    def ctrl_c(cmd, **kw):  # the terminal's Ctrl-C reaches reproduce and the program
+        started.append(cmd)
+        time.sleep(0.2)
+        signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+        time.sleep(0.5)
+        return SimpleNamespace(returncode=reproduce.STOPPED)
+
+    monkeypatch.setattr(reproduce.subprocess, "run", ctrl_c)
+    assert reproduce.run(exp, str(tmp_path), ["total_steps=300"]) == 2
+    out, err = capsys.readouterr()
+    assert len(started) == 1  # B, still waiting, is not started
+    assert f"stopped: {exp.run_dir(str(tmp_path), 'probe-action', 'A')} (checkpointed" in out
+    assert err.strip().endswith("reproduce: stopped; run the same command again to resume")
+
+
+def test_programs_side_by_side_share_the_card_s_memory():
+    assert reproduce.memory_share(1, {}) == {}
+    assert reproduce.memory_share(2, {}) == {"XLA_PYTHON_CLIENT_PREALLOCATE": "false",
+                                             "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.450"}
+    assert reproduce.memory_share(4, {})["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.225"
+    assert reproduce.memory_share(2, {"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.3"}) == {}
+
+
 def test_the_estimate_interpolates_the_measured_rates_log_log():
     """Hand-computed: 1 run at 100 agent-steps/s, 4 runs at 400 (aggregate);
     2 runs: exp(mean(log 100, log 400)) = 200/s, so 2 x 1000 steps take 10 s

@@ -216,15 +216,23 @@ def _resumable(arg: str) -> bool:
     return arg.split("=", 1)[0] in RESUMABLE - {"resume"}
 
 
+def _checkpointed(run_dir: str) -> bool:
+    """Whether the program wrote a checkpoint (orbax's step directories)."""
+    path = os.path.join(run_dir, "checkpoints")
+    return os.path.isdir(path) and any(name.isdigit() for name in os.listdir(path))
+
+
 def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] | None]]:
     """(run_dir, rcjax.train arguments) per program; None where it has finished.
     A started program is resumed with those of ``extra`` a resume takes (it
-    may be lengthened)."""
+    may be lengthened); one that stopped before its first checkpoint (it
+    failed while starting, say) has nothing to resume and starts afresh."""
     out = []
     for env in exp.envs:
         for program in exp.programs():
             run_dir = exp.run_dir(root, env, program.label)
-            if not os.path.exists(os.path.join(run_dir, "config.yaml")):
+            if not os.path.exists(os.path.join(run_dir, "config.yaml")) or \
+                    not _checkpointed(run_dir):
                 out.append((run_dir, [*exp.program_overrides(env, program, extra),
                                       f"run_dir={run_dir}"]))
                 continue
@@ -238,7 +246,8 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
 def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int = 1) -> int:
     """Trains every unfinished program, ``jobs`` at a time (each its own process;
     with several, each one's output goes to ``<run_dir>/output.log``), after
-    printing the estimated wall time; returns how many failed."""
+    printing the estimated wall time; returns how many did not finish (failed,
+    or stopped by Ctrl-C)."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
     kept = [a for a in extra if not _resumable(a)]
@@ -250,6 +259,10 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         if args[0].startswith("resume=") and kept:
             print(f"resuming {run_dir} with its own config.yaml; not applied: {' '.join(kept)}",
                   file=sys.stderr, flush=True)
+        elif not args[0].startswith("resume=") and \
+                os.path.exists(os.path.join(run_dir, "config.yaml")):
+            print(f"starting {run_dir} afresh: it stopped before its first checkpoint",
+                  file=sys.stderr, flush=True)
         todo.append((run_dir, args + _worker_share(run_dir, args, jobs)))
     if not todo:
         return 0
@@ -260,13 +273,10 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         for _, cmd in cmds:
             print(" ".join(cmd[1:]), flush=True)
         return 0
-    env = dict(os.environ)
-    memory = {"XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_MEM_FRACTION"}
-    if jobs > 1 and not memory & set(env):
-        env["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"  # K programs share the card
+    env = dict(os.environ, **memory_share(jobs, os.environ))
 
-    def one(run_dir: str, cmd: list[str]) -> bool:
-        """Runs one program; True where it failed."""
+    def one(run_dir: str, cmd: list[str]) -> int:
+        """Runs one program; its exit code (130: stopped by Ctrl-C, checkpointed)."""
         print(" ".join(cmd[1:]), flush=True)
         if jobs == 1:
             code = subprocess.run(cmd, env=env).returncode
@@ -274,15 +284,45 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
             os.makedirs(run_dir, exist_ok=True)
             with open(os.path.join(run_dir, "output.log"), "a") as log:
                 code = subprocess.run(cmd, env=env, stdout=log, stderr=log).returncode
-        if code != 0:
+        if code == STOPPED:
+            print(f"stopped: {run_dir} (checkpointed; run again to resume it)", flush=True)
+        elif code != 0:
             print(f"failed: {run_dir}", file=sys.stderr, flush=True)
         elif jobs > 1:
             print(f"finished: {run_dir}", flush=True)
-        return code != 0
+        return code
 
     # Threads only wait on the processes: the programs run side by side.
-    with ThreadPoolExecutor(jobs) as pool:
-        return sum(pool.map(lambda item: one(*item), cmds))
+    pool, futures = ThreadPoolExecutor(jobs), []
+    try:
+        for item in cmds:
+            futures.append(pool.submit(one, *item))
+        codes = [f.result() for f in futures]
+    except KeyboardInterrupt:
+        # Ctrl-C reached the programs too: each checkpoints its chunk and
+        # stops. Wait for them; start none of those still waiting.
+        pool.shutdown(wait=True, cancel_futures=True)
+        print("reproduce: stopped; run the same command again to resume", file=sys.stderr)
+        return len(cmds) - sum(1 for f in futures if not f.cancelled() and f.result() == 0)
+    pool.shutdown()
+    return sum(code != 0 for code in codes)
+
+
+STOPPED = 130  # rcjax.train's exit code after Ctrl-C (the shell's for SIGINT)
+
+
+def memory_share(jobs: int, environ) -> dict[str, str]:
+    """With ``jobs`` programs on one card, each process's allocator grows as
+    it needs, up to its share: 90 % of the card split ``jobs`` ways. Uncapped
+    growing allocators (each may take 75 %) run out of device memory between
+    them although each program fits alone. A memory setting of the caller's
+    own is kept."""
+    keys = {"XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_MEM_FRACTION",
+            "XLA_PYTHON_CLIENT_ALLOCATOR"}
+    if jobs == 1 or keys & set(environ):
+        return {}
+    return {"XLA_PYTHON_CLIENT_PREALLOCATE": "false",
+            "XLA_PYTHON_CLIENT_MEM_FRACTION": f"{0.9 / jobs:.3f}"}
 
 
 def _parse(args) -> dict:
