@@ -1,19 +1,19 @@
 env: mobile-robot
 algo: sac
 curriculum:
-- none
 - rc
+- none
 switch: convergence
 anneal: linear
 anneal_steps: 200000
-w_target: 0.75
-seeds: 1
+w_target: 0.5
+seeds: 3
 seed: 0
-total_steps: 200000
+total_steps: 1000000
 physics: mujoco
 physics_workers: null
 aux_formulation: printed
-reward_formulation: outcome_outside
+reward_formulation: outcome_in_base
 t_fixed: 500000
 gamma_fit: -50.0
 m_fit: 20
@@ -48,9 +48,9 @@ expl_noise_end: 0.1
 expl_noise_steps: 250000
 reset_pool: 64
 reset_every: null
-run_dir: runs/paper/fig_rc_improve/mobile-robot/SAC+RC-SAC
+run_dir: runs/paper/fig_reward_formulations/mobile-robot/RC-SAC_outcome_in_base+SAC_outcome_in_base
 resume: null
-checkpoint_every: 50
+checkpoint_every: 1000
 chunks_per_call: 1
 devices: 1
 compile_cache: ~/.cache/rcjax/jax
