@@ -343,6 +343,22 @@ def test_the_estimate_takes_the_programs_own_algorithm_where_measured():
     assert lines[-1] == "no rate of their own algorithm for: walker-run td3 (timed as sac)"
 
 
+def test_the_estimate_reads_rcjax_s_records_only(tmp_path):
+    # bench_brax_sac's records have no "kind"; Brax's rate is not rcjax's.
+    import json
+
+    rcjax = {"env": "mobile-robot", "physics": None, "algo": "sac", "runs": 1,
+             "agent_steps_per_s": 123.0, "compile_s": 57.0, "device": "cpu"}
+    (tmp_path / "suite.jsonl").write_text("\n".join(json.dumps(r) for r in [
+        {"kind": "rcjax", **rcjax}, {"kind": "floor", **rcjax, "agent_steps_per_s": 9e9},
+        {"kind": "training_run", **rcjax, "agent_steps_per_s": 1.0}]))
+    (tmp_path / "brax.json").write_text(json.dumps(
+        [{**rcjax, "algo": "brax-sac", "agent_steps_per_s": 113.9}]))
+    assert estimate.load_rates(str(tmp_path)) == [
+        estimate.Rate("cpu", "mobile-robot", None, 1, 123.0, 57.0, "sac")]
+    assert {r.algo for r in estimate.load_rates()} <= set(estimate.RCJAX_ALGOS)
+
+
 def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
     exp = reproduce.Experiment(
         name="beside", title="Beside", envs=("walker-run", "mobile-robot"),

@@ -20,6 +20,9 @@ RESULTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__fil
                            "bench", "results")
 
 
+RCJAX_ALGOS = ("sac", "td3")
+
+
 @dataclass(frozen=True)
 class Rate:
     """One measurement: aggregate agent-steps/s of ``runs`` vmapped runs."""
@@ -45,8 +48,10 @@ def load_rates(results_dir: str = RESULTS_DIR) -> list[Rate]:
         except json.JSONDecodeError:
             continue
         for r in records if isinstance(records, list) else ():
-            # rcjax's own records (bench_suite also records Brax's and the floor).
+            # rcjax's own records: bench_suite also records the floor and Brax's,
+            # and bench_brax_sac writes Brax's with no "kind" (its algo says it).
             if isinstance(r, dict) and r.get("kind", "rcjax") == "rcjax" and \
+                    str(r.get("algo", "sac")) in RCJAX_ALGOS and \
                     {"env", "runs", "agent_steps_per_s", "device"} <= set(r):
                 compile_s = r.get("compile_s", r.get("first_train_call_s")) or 0.0
                 rates.append(Rate(str(r["device"]), r["env"], r.get("physics"), int(r["runs"]),
