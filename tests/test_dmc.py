@@ -731,7 +731,8 @@ def test_physics_setting_is_checked():
 def test_early_exit_line_search_steps_as_the_scan_does(name):
     """The early-exit line search runs the same iterates as MJX's scan: with
     dm_control's settings, one step from the same states agrees to float32
-    rounding, at every state of a 20-step vmapped rollout."""
+    rounding (5e-5 of each quantity's largest magnitude), at every state of a
+    20-step vmapped rollout."""
     scan, early = (envs.make(name, line_search=loop) for loop in ("scan", "early_exit"))
     assert envs.make(name).line_search == "early_exit"  # faithful's default
     assert envs.make(name, physics="fast").line_search == "scan"
@@ -761,7 +762,10 @@ def test_early_exit_line_search_steps_as_the_scan_does(name):
                                 (got.obs, want.obs, "obs"), (got.r_base, want.r_base, "r_base")):
         want_x = np.asarray(want_x)
         err = np.abs(np.asarray(got_x) - want_x).max()
-        assert err <= 1e-5 * (1.0 + np.abs(want_x).max()), (what, err)
+        # XLA compiles for the host's vector units, so the rounding of one
+        # contact-solver step varies by CPU: walker's qvel differed by 1.3e-5
+        # of its largest |qvel| on an AVX-512 AMD EPYC.
+        assert err <= 5e-5 * (1.0 + np.abs(want_x).max()), (what, err)
 
 
 def test_early_exit_line_search_is_scoped_to_the_block():
