@@ -39,6 +39,7 @@ RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_eve
 # today's default.
 WRITTEN_BEFORE = {"physics": "faithful", "reward_formulation": "outcome_outside",
                   "reset_every": 1}
+STOPPED = 130  # the exit code after Ctrl-C stopped a run early (the shell's for SIGINT)
 COMPILE_CACHE_BYTES = 4 * 2**30  # compile_cache's size, least recently used evicted first
 
 
@@ -180,8 +181,11 @@ def _stop_failed_runs(exp: Experiment, hp, chunk: int, metrics: dict):
 
 def _failed_runs(run_dir: str, num_runs: int) -> np.ndarray:
     """[N] bool: the runs that metrics.csv marks as failed in any chunk."""
-    history = read_history(run_dir, num_runs) if os.path.exists(
-        os.path.join(run_dir, "metrics.csv")) else {}
+    return _failed_in(read_history(run_dir, num_runs) if os.path.exists(
+        os.path.join(run_dir, "metrics.csv")) else {}, num_runs)
+
+
+def _failed_in(history: dict, num_runs: int) -> np.ndarray:
     if "failed" not in history or not history["failed"].size:
         return np.zeros(num_runs, bool)
     return np.nan_to_num(history["failed"]).max(axis=0) > 0
@@ -285,23 +289,20 @@ def _main(cfg) -> None:
         checkpoint_every=int(settings["checkpoint_every"]),
         chunks_per_call=int(settings["chunks_per_call"]), devices=devices,
     )
+    whole = read_history(run_dir, exp.num_runs) if os.path.exists(
+        os.path.join(run_dir, "metrics.csv")) else {}
     if history:  # from metrics.csv: the whole run, not only this process's chunks
-        print(summary(exp, read_history(run_dir, exp.num_runs)))
-    failed = np.flatnonzero(_failed_runs(run_dir, exp.num_runs))
+        print(summary(exp, whole))
+    failed = np.flatnonzero(_failed_in(whole, exp.num_runs))
     if failed.size:
         print(f"rcjax: {failed.size} of {exp.num_runs} run(s) failed (went non-finite): run(s) "
               f"{', '.join(str(i) for i in failed)}; see the 'failed' column of "
               f"{os.path.join(run_dir, 'metrics.csv')}", file=sys.stderr)
         raise SystemExit(3)
-    if _chunks_done(run_dir) < exp.total_steps // exp.train.chunk_steps:
-        raise SystemExit(130)  # stopped by Ctrl-C, checkpointed: the shell's code for SIGINT
-
-
-def _chunks_done(run_dir: str) -> int:
-    if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
-        return 0
-    chunks = read_history(run_dir, 1).get("chunk")
-    return int(np.max(chunks)) if chunks is not None and np.size(chunks) else 0
+    chunks = whole.get("chunk")
+    if chunks is None or not chunks.size or \
+            int(np.max(chunks)) < exp.total_steps // exp.train.chunk_steps:
+        raise SystemExit(STOPPED)
 
 
 _STARTED = time.time()

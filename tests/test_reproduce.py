@@ -11,7 +11,7 @@ from scipy.signal import savgol_filter
 
 import envs
 from experiments.paper import estimate, reproduce
-from rcjax.config import ConfigError, resolve
+from rcjax.config import CHOICES, ConfigError, resolve
 
 EXPERIMENTS = reproduce.names()
 
@@ -356,7 +356,7 @@ def test_the_estimate_reads_rcjax_s_records_only(tmp_path):
         [{**rcjax, "algo": "brax-sac", "agent_steps_per_s": 113.9}]))
     assert estimate.load_rates(str(tmp_path)) == [
         estimate.Rate("cpu", "mobile-robot", None, 1, 123.0, 57.0, "sac")]
-    assert {r.algo for r in estimate.load_rates()} <= set(estimate.RCJAX_ALGOS)
+    assert {r.algo for r in estimate.load_rates()} <= set(CHOICES["algo"])
 
 
 def test_the_report_prints_the_papers_value_beside_ours(tmp_path):

@@ -16,11 +16,10 @@ import math
 import os
 from dataclasses import dataclass
 
+from rcjax.config import CHOICES
+
 RESULTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                            "bench", "results")
-
-
-RCJAX_ALGOS = ("sac", "td3")
 
 
 @dataclass(frozen=True)
@@ -51,7 +50,7 @@ def load_rates(results_dir: str = RESULTS_DIR) -> list[Rate]:
             # rcjax's own records: bench_suite also records the floor and Brax's,
             # and bench_brax_sac writes Brax's with no "kind" (its algo says it).
             if isinstance(r, dict) and r.get("kind", "rcjax") == "rcjax" and \
-                    str(r.get("algo", "sac")) in RCJAX_ALGOS and \
+                    str(r.get("algo", "sac")) in CHOICES["algo"] and \
                     {"env", "runs", "agent_steps_per_s", "device"} <= set(r):
                 compile_s = r.get("compile_s", r.get("first_train_call_s")) or 0.0
                 rates.append(Rate(str(r["device"]), r["env"], r.get("physics"), int(r["runs"]),

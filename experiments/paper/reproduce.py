@@ -42,7 +42,7 @@ from experiments.paper import estimate
 from rcjax.config import ConfigError, check_keys, resolve
 from rcjax.defaults import flat_defaults
 from rcjax.logger import read_history
-from rcjax.train import RESUMABLE
+from rcjax.train import RESUMABLE, STOPPED
 
 PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
 # The average reward at a fixed weight, from the logged terms:
@@ -306,9 +306,6 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         return len(cmds) - sum(1 for f in futures if not f.cancelled() and f.result() == 0)
     pool.shutdown()
     return sum(code != 0 for code in codes)
-
-
-STOPPED = 130  # rcjax.train's exit code after Ctrl-C (the shell's for SIGINT)
 
 
 def memory_share(jobs: int, environ) -> dict[str, str]:
