@@ -10,7 +10,10 @@ has ``act.shape == (N, 0)``), so leaves are saved as a flat dict of the
 non-empty ones and the empty ones are rebuilt from the template on restore.
 
 A run directory is locked while a process trains in it (:class:`RunDirLock`),
-and a checkpoint that cannot be read is reported and passed over.
+and a checkpoint that cannot be read is reported and passed over. One whose
+leaves differ in number, shape or dtype from the state that the run's config
+builds now (written by another version of rcjax) is an error of its own:
+orbax would cast a leaf of another dtype without a word.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import sys
 
 import filelock
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 from rcjax.config import ConfigError
@@ -31,6 +35,7 @@ class Checkpointer:
         self.manager = ocp.CheckpointManager(
             self.directory,
             options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True),
+            item_handlers=ocp.StandardCheckpointHandler(),
         )
 
     def latest(self) -> int | None:
@@ -55,6 +60,8 @@ class Checkpointer:
         for step in steps:
             try:
                 return step, self._restore(like, step)
+            except LayoutMismatch:
+                raise  # the older checkpoints hold the same layout
             except Exception as e:  # orbax and tensorstore raise many kinds
                 if _out_of_memory(e):
                     # Not the checkpoint's fault: passing over it to an older one
@@ -69,6 +76,13 @@ class Checkpointer:
                               f"{', '.join(map(str, steps))}); start the run again")
 
     def _restore(self, like, step: int):
+        metadata = self.manager.item_metadata(step)
+        stored = {k: (tuple(m.shape), np.dtype(m.dtype)) for k, m in (metadata or {}).items()}
+        if metadata is not None and (problem := _layout_problem(stored, like)) is not None:
+            raise LayoutMismatch(
+                f"checkpoint {step} under {self.directory} holds a train state of another "
+                f"layout than this version of rcjax builds for the run's config ({problem}); "
+                "resume it with the version that wrote it, or start the run again")
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _non_empty(like))
         saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         leaves, treedef = jax.tree.flatten(like)
@@ -83,6 +97,10 @@ class Checkpointer:
 
 class CheckpointError(ConfigError):
     """No usable checkpoint (the CLI prints it as one line)."""
+
+
+class LayoutMismatch(CheckpointError):
+    """The checkpoint's leaves are not those of the state to restore into."""
 
 
 class RunDirInUse(ConfigError):
@@ -119,6 +137,21 @@ def _out_of_memory(e: Exception) -> bool:
 def _first_line(e: Exception) -> str:
     text = str(e).strip().splitlines()
     return text[0][:200] if text else ""
+
+
+def _layout_problem(stored: dict, like) -> str | None:
+    """The first difference between the stored leaves (key -> (shape, dtype))
+    and ``like``'s non-empty ones, in words; ``None`` where they agree."""
+    paths = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(like)[0]]
+    wanted = {k: (tuple(x.shape), np.dtype(x.dtype)) for k, x in _non_empty(like).items()}
+    if stored.keys() != wanted.keys():
+        return f"{len(stored)} arrays stored, {len(wanted)} expected"
+    for k, (shape, dtype) in wanted.items():
+        if stored[k] != (shape, dtype):
+            s_shape, s_dtype = stored[k]
+            return (f"{paths[int(k)]}: stored {s_dtype}{list(s_shape)}, "
+                    f"expected {dtype}{list(shape)}")
+    return None
 
 
 def _non_empty(tree) -> dict:

@@ -85,6 +85,26 @@ def test_running_out_of_memory_while_restoring_passes_over_no_checkpoint(tmp_pat
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["1", "2"]
 
 
+@pytest.mark.parametrize("like, problem", [
+    ({"x": jnp.zeros(3), "n": jnp.zeros(2)}, r"\['n'\]: stored int32\[2\], expected float32\[2\]"),
+    ({"x": jnp.zeros(4), "n": jnp.zeros(2, jnp.int32)}, r"\['x'\]: stored float32\[3\]"),
+    ({"x": jnp.zeros(3), "n": jnp.zeros(2, jnp.int32), "new": jnp.zeros(1)},
+     "2 arrays stored, 3 expected"),
+], ids=["dtype", "shape", "count"])
+def test_a_checkpoint_of_another_layout_is_one_error_not_a_cast(tmp_path, like, problem):
+    # A state whose leaves differ from the stored ones (a newer rcjax adds an
+    # info field, say): orbax alone would cast a leaf of another dtype, or
+    # pass over every checkpoint as unreadable.
+    ckpt = Checkpointer(str(tmp_path))
+    ckpt.save(1, {"x": jnp.ones(3), "n": jnp.array([1, 2], jnp.int32)})
+    ckpt.save(2, {"x": jnp.ones(3), "n": jnp.array([3, 4], jnp.int32)})
+    ckpt.wait()
+    with pytest.raises(CheckpointError, match=f"checkpoint 2 under .* holds a train state of "
+                       f"another layout .*{problem}") as e:
+        Checkpointer(str(tmp_path)).restore(like)
+    assert "\n" not in str(e.value)
+
+
 TINY = ["env=probe-action", "hidden=[16]", "batch_size=16", "buffer_capacity=1000",
         "chunk_steps=100", "prefill_steps=200", "progress=false", "compile_cache=null",
         "tensorboard=false", "checkpoint_every=1"]
