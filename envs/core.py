@@ -31,7 +31,10 @@ class EnvState:
     ``data`` holds whatever the environment needs to step on (an ``mjx.Data``,
     a map and a robot pose, ...). The reward fields describe the transition
     that *led* to this state (zero after a reset). ``info`` is a dict whose
-    keys are fixed per environment (``success`` where the task defines one).
+    keys are fixed per environment (``success`` where the task defines one;
+    ``terms``, a dict of the reward's named parts, where the env has more
+    than ``r_base`` and ``r_aux`` to show: the trainer logs each part's
+    per-step mean as ``term_<name>``).
     """
 
     data: Any

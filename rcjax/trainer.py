@@ -195,7 +195,8 @@ def _collect(cfg: TrainConfig, env: Env, hp: HParams, ts: TrainState, key, rando
         env_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, nxt)
         episode = jax.tree.map(lambda x: jnp.where(done, 0.0, x), episode)
         pool_index = pool_index + done.astype(jnp.int32)
-        per_step = {"r_base": nxt.r_base, "r_aux": nxt.r_aux, "r_outcome": nxt.r_outcome}
+        per_step = {"r_base": nxt.r_base, "r_aux": nxt.r_aux, "r_outcome": nxt.r_outcome,
+                    "terms": nxt.info.get("terms", {})}
         return (env_state, pool_index, episode), (row, per_step, ended)
 
     keys = jax.random.split(key, cfg.chunk_steps)
@@ -246,6 +247,7 @@ def _chunk_metrics(hp, used: curriculum.CurriculumState, new: curriculum.Curricu
         "episode_return": per_episode(ended["return_w_target"]),
         "episode_return_base": per_episode(ended["return_base"]),
         "success_rate": per_episode(ended["success"]),
+        **{f"term_{name}": x.mean() for name, x in per_step["terms"].items()},
         **learn,
     }
 

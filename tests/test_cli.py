@@ -147,6 +147,12 @@ def test_mobile_robot_trains_with_sac_and_td3_and_reports_success(tmp_path, curr
         rows = read_csv(tmp_path / "sweep" / job / "metrics.csv")
         assert len(rows) == 3 and "success_rate" in rows[0]
         assert all(r["r_base"] != "nan" for r in rows)
+        # The reward's terms are logged apart, and make up r_base and r_aux.
+        for r in rows:
+            t = {k: float(r[f"term_{k}"]) for k in ("r_g", "r_p", "r_v", "r_a", "r_x")}
+            assert float(r["r_aux"]) == pytest.approx(0.5 * (t["r_v"] + t["r_a"] + t["r_x"]),
+                                                      abs=1e-5)
+            assert float(r["r_base"]) == pytest.approx(0.02 * t["r_p"], abs=1e-6)
 
 
 def test_a_run_written_before_a_key_existed_resumes_as_it_was_trained(tmp_path):

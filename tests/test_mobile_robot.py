@@ -78,8 +78,10 @@ def test_contract(batch, reset_to, step):
     assert jax.tree.structure(s0) == jax.tree.structure(s1)
     for a, b in zip(jax.tree.leaves(s0), jax.tree.leaves(s1)):
         assert a.shape == b.shape and a.dtype == b.dtype
-    assert set(s1.info) == {"success", "collision", "timeout"}
-    assert all(v.dtype == jnp.float32 for v in s1.info.values())
+    assert set(s1.info) == {"success", "collision", "timeout", "terms"}
+    assert set(s1.info["terms"]) == set(rewards.TERMS)
+    assert all(v.dtype == jnp.float32 and v.shape == () for v in jax.tree.leaves(s1.info))
+    assert all(float(v) == 0.0 for v in s0.info["terms"].values())
     assert float(s0.r_base) == float(s0.r_aux) == float(s0.r_outcome) == 0.0
     with pytest.raises(ValueError):
         MobileRobot(reward_formulation="bogus")
@@ -536,8 +538,13 @@ def test_long_rollout_no_nan(batch, vreset):
         return jax.lax.scan(body, (states, idx), jax.random.split(key, 600))[1]
 
     out = jax.tree.map(np.asarray, run(states, pool, jax.random.PRNGKey(3)))
-    for k, v in out.items():
+    for k, v in jax.tree_util.tree_leaves_with_path(out):
         assert np.isfinite(v).all(), k
+    # The logged terms are the reward's parts (SPEC section 5).
+    t = out["terms"]
+    np.testing.assert_allclose(out["r_aux"], 0.5 * (t["r_v"] + t["r_a"] + t["r_x"]), atol=1e-6)
+    np.testing.assert_allclose(out["r_base"], 0.02 * t["r_p"], atol=1e-6)
+    np.testing.assert_array_equal(out["r_outcome"], t["r_g"])
     assert np.abs(out["obs"]).max() <= 1.0 + 1e-6
     assert (out["r_aux"] >= 0.5 * (-2.96 - 1 - 1)).all() and (out["r_aux"] <= 1.5 + 1e-6).all()
     assert set(np.unique(out["r_outcome"]).tolist()) <= {0.0, 10.0}

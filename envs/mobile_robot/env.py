@@ -157,10 +157,14 @@ class MobileRobot(core.Env):
         ]).astype(jnp.float32)
 
     @staticmethod
-    def _info(success, collision, timeout):
+    def _info(success, collision, timeout, terms=None):
+        """The outcome flags and the reward's unweighted terms (zero after a
+        reset), which the trainer logs apart (``term_r_v``, ...)."""
         def f(b):
             return jnp.asarray(b, jnp.float32)
-        return {"success": f(success), "collision": f(collision), "timeout": f(timeout)}
+        terms = dict.fromkeys(rewards.TERMS, 0.0) if terms is None else terms
+        return {"success": f(success), "collision": f(collision), "timeout": f(timeout),
+                "terms": {k: f(terms[k]) for k in rewards.TERMS}}
 
     # ------------------------------------------------------------------ reset
 
@@ -216,11 +220,11 @@ class MobileRobot(core.Env):
         success = reached & ~collision
         progress, nearest, d_track = planner.project(d.path, pos)
 
-        r_g = rewards.r_goal(success)
-        r_p = rewards.r_progress(d.progress, progress)
+        terms = {"r_g": rewards.r_goal(success), "r_p": rewards.r_progress(d.progress, progress),
+                 "r_v": rewards.r_velocity(robot[3]), "r_a": rewards.r_action(action),
+                 "r_x": rewards.r_track(d_track)}
         r_base, r_aux, r_outcome = rewards.combine(
-            r_g, r_p, rewards.r_velocity(robot[3]), rewards.r_action(action),
-            rewards.r_track(d_track), self.reward_formulation)
+            *(terms[k] for k in rewards.TERMS), self.reward_formulation)
 
         new = d.replace(robot=robot, progress=progress, scan=self.scan(robot, d.obstacles, time))
         obs = self.observe(new, d.scan, nearest)
@@ -229,4 +233,4 @@ class MobileRobot(core.Env):
         return core.next_state(
             state, new, obs, r_base, r_aux, episode_length=self.episode_length,
             r_outcome=r_outcome, terminated=terminated,
-            info=self._info(success, collision, timeout))
+            info=self._info(success, collision, timeout, terms))

@@ -34,6 +34,7 @@ D_TRACK_MAX = 5.0
 PROGRESS_WEIGHT = 0.02
 AUX_WEIGHT = 0.5
 FORMULATIONS = ("outcome_outside", "outcome_in_base")
+TERMS = ("r_g", "r_p", "r_v", "r_a", "r_x")  # combine's arguments, in its order
 
 
 def l2_kappa(x: jax.Array, kappa: float = KAPPA) -> jax.Array:
