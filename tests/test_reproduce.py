@@ -3,6 +3,7 @@ their report (SPEC sections 2 and 7)."""
 
 import csv
 import os
+import re
 
 import numpy as np
 import pytest
@@ -228,9 +229,12 @@ def test_jobs_run_programs_side_by_side_with_the_same_results(tmp_path, capsys):
         name="two", title="Two", envs=("probe-action",),
         jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)}, common=TINY)
     root = str(tmp_path / "together")
-    assert reproduce.run(exp, root, ["total_steps=300"], jobs=2) == 0
+    assert reproduce.run(exp, root, ["total_steps=300"], jobs=2, progress_every=0.5) == 0
     out = capsys.readouterr().out
     assert out.startswith("2 program(s) to run, 2 at a time, on cpu.")
+    # While they run, a line now and then gives each one's steps.
+    lines = [line for line in out.splitlines() if line.startswith("progress (0:00 h): ")]
+    assert any(re.search(r"probe-action/A (starting|\d+/300)", line) for line in lines)
     alone = reproduce.Experiment(name="two", title="Two", envs=("probe-action",),
                                  jobs={"B": ("w_target=0.5",)}, common=TINY)
     assert reproduce.run(alone, str(tmp_path / "alone"), ["total_steps=300"]) == 0
@@ -244,6 +248,18 @@ def test_jobs_run_programs_side_by_side_with_the_same_results(tmp_path, capsys):
     assert same[0] == same[1]
     with pytest.raises(reproduce.ReproduceError, match="--jobs 0 must be an integer >= 1"):
         reproduce.run(exp, root, jobs=0)
+
+
+def test_the_progress_line_gives_each_running_programs_steps(tmp_path):
+    base = tmp_path / "fig"
+    _write_run(str(base / "walker-run" / "P"), [{"step": s, "run": 0} for s in (1000, 120000)])
+    with open(base / "walker-run" / "P" / "config.yaml", "w") as f:
+        yaml.safe_dump({"total_steps": 500000}, f)
+    status = {str(base / "walker-run" / "P"): "running",
+              str(base / "cheetah-run" / "P"): "running",  # nothing written yet
+              str(base / "finger-spin" / "P"): "queued", str(base / "fish-swim" / "P"): "ended"}
+    assert reproduce.progress_line(status, str(base), 3720.0) == (
+        "progress (1:02 h): walker-run/P 120k/500k, cheetah-run/P starting; 1 queued, 1 ended")
 
 
 def test_a_program_that_stopped_before_its_first_checkpoint_starts_afresh(tmp_path, capsys):

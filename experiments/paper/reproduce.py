@@ -30,6 +30,8 @@ import os
 import re
 import subprocess
 import sys
+import threading
+import time
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -47,6 +49,7 @@ from rcjax.train import RESUMABLE, STOPPED
 PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
 # The average reward at a fixed weight, from the logged terms:
 # r_w = (1 - w) r_base + w r_aux (the paper's eq. reward_cr; fig. ms_weights uses w = 0.5).
+PROGRESS_EVERY = 300.0  # s between the progress lines of a run with --jobs > 1
 _FIXED_W = re.compile(r"^r_w=([0-9.]+)$")
 
 
@@ -243,11 +246,13 @@ def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] 
     return out
 
 
-def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int = 1) -> int:
+def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int = 1,
+        progress_every: float = PROGRESS_EVERY) -> int:
     """Trains every unfinished program, ``jobs`` at a time (each its own process;
-    with several, each one's output goes to ``<run_dir>/output.log``), after
-    printing the estimated wall time; returns how many did not finish (failed,
-    or stopped by Ctrl-C)."""
+    with several, each one's output goes to ``<run_dir>/output.log`` and a
+    line every ``progress_every`` seconds gives each running program's
+    steps), after printing the estimated wall time; returns how many did not
+    finish (failed, or stopped by Ctrl-C)."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
     kept = [a for a in extra if not _resumable(a)]
@@ -275,8 +280,11 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         return 0
     env = dict(os.environ, **memory_share(jobs, os.environ))
 
+    status = dict.fromkeys((run_dir for run_dir, _ in cmds), "queued")
+
     def one(run_dir: str, cmd: list[str]) -> int:
         """Runs one program; its exit code (130: stopped by Ctrl-C, checkpointed)."""
+        status[run_dir] = "running"
         print(" ".join(cmd[1:]), flush=True)
         if jobs == 1:
             code = subprocess.run(cmd, env=env).returncode
@@ -290,10 +298,21 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
             print(f"failed: {run_dir}", file=sys.stderr, flush=True)
         elif jobs > 1:
             print(f"finished: {run_dir}", flush=True)
+        status[run_dir] = "ended"
         return code
 
     # Threads only wait on the processes: the programs run side by side.
     pool, futures = ThreadPoolExecutor(jobs), []
+    stop = threading.Event()
+    if jobs > 1:
+        start = time.monotonic()
+
+        def report():
+            while not stop.wait(progress_every):
+                print(progress_line(status, os.path.join(root, exp.name),
+                                    time.monotonic() - start), flush=True)
+
+        threading.Thread(target=report, daemon=True).start()
     try:
         for item in cmds:
             futures.append(pool.submit(one, *item))
@@ -302,10 +321,35 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         # Ctrl-C reached the programs too: each checkpoints its chunk and
         # stops. Wait for them; start none of those still waiting.
         pool.shutdown(wait=True, cancel_futures=True)
+        stop.set()
         print("reproduce: stopped; run the same command again to resume", file=sys.stderr)
         return len(cmds) - sum(1 for f in futures if not f.cancelled() and f.result() == 0)
     pool.shutdown()
+    stop.set()
     return sum(code != 0 for code in codes)
+
+
+def _steps(n: int) -> str:
+    return f"{n // 1000}k" if n >= 10_000 else str(n)
+
+
+def progress_line(status: dict[str, str], base: str, elapsed_s: float) -> str:
+    """One line: each running program's steps done of its total (from its
+    metrics.csv and config.yaml, read while it writes them), and how many
+    programs wait or have ended."""
+    parts = []
+    for run_dir, state in status.items():
+        if state != "running":
+            continue
+        try:
+            steps = f"{_steps(_last_step(run_dir))}/{_steps(_total_steps(run_dir))}"
+        except (OSError, ValueError, KeyError, TypeError):  # not written yet, or mid-line
+            steps = "starting"
+        parts.append(f"{os.path.relpath(run_dir, base)} {steps}")
+    counts = [sum(v == k for v in status.values()) for k in ("queued", "ended")]
+    minutes = int(elapsed_s // 60)
+    return (f"progress ({minutes // 60}:{minutes % 60:02d} h): {', '.join(parts) or 'none running'}"
+            f"; {counts[0]} queued, {counts[1]} ended")
 
 
 def memory_share(jobs: int, environ) -> dict[str, str]:
