@@ -63,9 +63,13 @@ class MetricsLog:
             w.close()
 
 
-def read_history(run_dir: str, num_runs: int) -> dict[str, np.ndarray]:
+def read_history(run_dir: str, num_runs: int, missing_ok: bool = False
+                 ) -> dict[str, np.ndarray]:
     """``metrics.csv`` back as name -> array ``[chunks, num_runs]`` (numeric columns;
-    empty cells, e.g. NaN metrics, read as NaN): the whole run, also after resumes."""
+    empty cells, e.g. NaN metrics, read as NaN): the whole run, also after resumes.
+    With ``missing_ok``, a run without the file yet has an empty history."""
+    if missing_ok and not os.path.exists(os.path.join(run_dir, "metrics.csv")):
+        return {}
     with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
         rows = list(csv.DictReader(f))
     out = {}

@@ -181,8 +181,7 @@ def _stop_failed_runs(exp: Experiment, hp, chunk: int, metrics: dict):
 
 def _failed_runs(run_dir: str, num_runs: int) -> np.ndarray:
     """[N] bool: the runs that metrics.csv marks as failed in any chunk."""
-    return _failed_in(read_history(run_dir, num_runs) if os.path.exists(
-        os.path.join(run_dir, "metrics.csv")) else {}, num_runs)
+    return _failed_in(read_history(run_dir, num_runs, missing_ok=True), num_runs)
 
 
 def _failed_in(history: dict, num_runs: int) -> np.ndarray:
@@ -289,8 +288,7 @@ def _main(cfg) -> None:
         checkpoint_every=int(settings["checkpoint_every"]),
         chunks_per_call=int(settings["chunks_per_call"]), devices=devices,
     )
-    whole = read_history(run_dir, exp.num_runs) if os.path.exists(
-        os.path.join(run_dir, "metrics.csv")) else {}
+    whole = read_history(run_dir, exp.num_runs, missing_ok=True)
     if history:  # from metrics.csv: the whole run, not only this process's chunks
         print(summary(exp, whole))
     failed = np.flatnonzero(_failed_in(whole, exp.num_runs))

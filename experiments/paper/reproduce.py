@@ -203,9 +203,7 @@ def subset(exp: Experiment, env_names=None, programs=None) -> Experiment:
 # ------------------------------------------------------------------ running
 
 def _last_step(run_dir: str) -> int:
-    if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
-        return 0
-    return int(np.max(read_history(run_dir, 1).get("step", 0)))
+    return int(np.max(read_history(run_dir, 1, missing_ok=True).get("step", 0)))
 
 
 def _total_steps(run_dir: str) -> int:
