@@ -155,7 +155,14 @@ def _floats(key: str, value: Any) -> list[float]:
     for v in values:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ConfigError(f"{key}={v!r} must be a number (or a list of numbers)")
-    return [float(v) for v in values]
+    values = [float(v) for v in values]
+    if len(set(values)) < len(values):
+        # Two runs of one seed with the same settings are one run trained twice
+        # (and counted twice in a report's mean over runs).
+        repeated = next(v for v in values if values.count(v) > 1)
+        raise ConfigError(f"{key}={value!r} repeats {repeated:g}; a sweep's values must "
+                          "differ (more seeds: seeds=N)")
+    return values
 
 
 def check_keys(keys) -> None:

@@ -105,6 +105,9 @@ def test_the_config_is_not_mutated():
     (dict(w_target=1.0), "w_target=1.0 is outside [0, 1)"),
     (dict(w_target=[0.5, -0.1]), "w_target=-0.1 is outside [0, 1)"),
     (dict(w_target="high"), "w_target='high' must be a number"),
+    (dict(w_target=[0.25, 0.5, 0.25]), "w_target=[0.25, 0.5, 0.25] repeats 0.25; a sweep's "
+     "values must differ (more seeds: seeds=N)"),
+    (dict(lr_critic=[3e-4, 0.0003]), "lr_critic=[0.0003, 0.0003] repeats 0.0003"),
     (dict(gamma=1.5), "gamma=1.5 is outside [0, 1)"),
     (dict(batch_size=0), "batch_size=0 must be an integer >= 1"),
     (dict(reset_every=0), "reset_every=0 must be an integer >= 1"),
