@@ -143,6 +143,23 @@ def test_report_means_the_last_steps_then_seeds(tmp_path):
     assert not os.path.exists(tmp_path / "synthetic" / "success_rate.png")
 
 
+def test_a_cell_with_a_run_that_went_non_finite_is_marked_and_named(tmp_path):
+    # Seed 1 of job A fails in chunk 4: its networks froze there, and its
+    # numbers stay in the mean, so the cell says so.
+    exp = reproduce.Experiment(name="nan", title="NaN", envs=("walker-run",),
+                               jobs={"A": (), "B": ()}, metrics=("r_base",), last_steps=2000)
+    for job in ("A", "B"):
+        _write_run(exp.run_dir(str(tmp_path), "walker-run", job), [
+            {"chunk": c, "step": 1000 * c, "run": s, "seed": s, "w_target": 0.5, "r_base": 1.0,
+             "failed": float(job == "A" and s == 1 and c >= 4)}
+            for c in range(1, 7) for s in range(2)])
+    text = open(reproduce.report(exp, str(tmp_path))).read()
+    assert "| walker-run | 1.000 ± 0.000*† | 1.000 ± 0.000* |" in text
+    assert ("Cells marked † hold a run that went non-finite; it kept its last finite networks "
+            "from then on, and its numbers are in the cell's mean: walker-run A, seed 1 at "
+            "step 4,000.") in text
+
+
 TINY = ["hidden=[16]", "batch_size=16", "buffer_capacity=1000", "chunk_steps=100",
         "prefill_steps=200", "progress=false", "compile_cache=null", "tensorboard=false"]
 

@@ -447,7 +447,8 @@ def _history(run_dir: str) -> dict[str, np.ndarray]:
 
 
 def read_runs(run_dir: str, metrics) -> dict[int, dict]:
-    """run index -> {"seed", "w_target", "step": [chunks], metric: [chunks]}."""
+    """run index -> {"seed", "w_target", "curriculum", "failed_at" (the step of the
+    chunk where the run went non-finite, or None), "step": [chunks], metric: [chunks]}."""
     if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
         raise ReproduceError(f"{run_dir} has no metrics.csv (run it first)")
     h = _history(run_dir)
@@ -465,8 +466,10 @@ def read_runs(run_dir: str, metrics) -> dict[int, dict]:
 
     values = {m: metric(m) for m in metrics}
     modes = _run_modes(run_dir)
+    failed = np.nan_to_num(h["failed"]) > 0 if "failed" in h else np.zeros_like(h["step"], bool)
     return {i: {"seed": int(h["seed"][0, i]), "w_target": float(h["w_target"][0, i]),
                 "curriculum": modes.get(i),
+                "failed_at": int(h["step"][failed[:, i], i][0]) if failed[:, i].any() else None,
                 "step": h["step"][:, i].astype(int), **{m: v[:, i] for m, v in values.items()}}
             for i in range(h["run"].shape[1])}
 
@@ -526,7 +529,9 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
                 g = groups.setdefault((env, job, one["w_target"]),
                                       {"final": defaultdict(list), "curves": defaultdict(list),
                                        "step": one["step"], "total": int(one["step"][-1]),
-                                       "protocol": protocol})
+                                       "protocol": protocol, "failed": []})
+                if one["failed_at"] is not None:
+                    g["failed"].append((one["seed"], one["failed_at"]))
                 for m in exp.metrics:
                     g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
                     g["curves"][m].append(one[m])
@@ -558,7 +563,7 @@ def table(exp: Experiment, groups: dict, metric: str) -> str:
                     continue
                 per_job[job].append(mean)
                 theirs = exp.paper_cell(metric, env, job, w)
-                short = "*" if g["total"] < g["protocol"] else ""
+                short = ("*" if g["total"] < g["protocol"] else "") + ("†" if g["failed"] else "")
                 spread = f" ± {std:.3f}" if n > 1 else " (1 seed)"
                 cells.append(f"{mean:.3f}{spread}{short}"
                              + (f" (paper {theirs})" if theirs is not None else ""))
@@ -634,6 +639,13 @@ def report(exp: Experiment, root: str) -> str:
     if short:
         lines += ["Cells marked * are shortened runs: " + "; ".join(
             f"{t:,} of the protocol's {p:,} steps per run" for t, p in short) + ".", ""]
+    failed = [f"{env} {job}" + (f" w_target {w:g}" if len({k[2] for k in groups}) > 1 else "")
+              + f", seed {seed} at step {step:,}"
+              for (env, job, w), g in groups.items() for seed, step in g["failed"]]
+    if failed:
+        lines += ["Cells marked † hold a run that went non-finite; it kept its last finite "
+                  "networks from then on, and its numbers are in the cell's mean: "
+                  + "; ".join(failed) + ".", ""]
     if missing:
         lines += [f"Not run yet ({len(missing)}, left out): "
                   + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
