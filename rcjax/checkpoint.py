@@ -76,14 +76,15 @@ class Checkpointer:
                               f"{', '.join(map(str, steps))}); start the run again")
 
     def _restore(self, like, step: int):
+        wanted = _non_empty(like)
         metadata = self.manager.item_metadata(step)
-        stored = {k: (tuple(m.shape), np.dtype(m.dtype)) for k, m in (metadata or {}).items()}
-        if metadata is not None and (problem := _layout_problem(stored, like)) is not None:
+        problem = None if metadata is None else _layout_problem(metadata, wanted, like)
+        if problem is not None:
             raise LayoutMismatch(
                 f"checkpoint {step} under {self.directory} holds a train state of another "
                 f"layout than this version of rcjax builds for the run's config ({problem}); "
                 "resume it with the version that wrote it, or start the run again")
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _non_empty(like))
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, wanted)
         saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         leaves, treedef = jax.tree.flatten(like)
         return jax.tree.unflatten(treedef, [saved.get(str(i), x) for i, x in enumerate(leaves)])
@@ -139,18 +140,17 @@ def _first_line(e: Exception) -> str:
     return text[0][:200] if text else ""
 
 
-def _layout_problem(stored: dict, like) -> str | None:
-    """The first difference between the stored leaves (key -> (shape, dtype))
-    and ``like``'s non-empty ones, in words; ``None`` where they agree."""
-    paths = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(like)[0]]
-    wanted = {k: (tuple(x.shape), np.dtype(x.dtype)) for k, x in _non_empty(like).items()}
+def _layout_problem(stored, wanted: dict, like) -> str | None:
+    """The first difference between the stored arrays (orbax's metadata) and
+    ``wanted`` (``_non_empty(like)``), in words; ``None`` where they agree."""
     if stored.keys() != wanted.keys():
         return f"{len(stored)} arrays stored, {len(wanted)} expected"
-    for k, (shape, dtype) in wanted.items():
-        if stored[k] != (shape, dtype):
-            s_shape, s_dtype = stored[k]
-            return (f"{paths[int(k)]}: stored {s_dtype}{list(s_shape)}, "
-                    f"expected {dtype}{list(shape)}")
+    for k, x in wanted.items():
+        have = (tuple(stored[k].shape), np.dtype(stored[k].dtype))
+        if have != (tuple(x.shape), np.dtype(x.dtype)):
+            path = jax.tree_util.keystr(jax.tree_util.tree_flatten_with_path(like)[0][int(k)][0])
+            return (f"{path}: stored {have[1]}{list(have[0])}, "
+                    f"expected {np.dtype(x.dtype)}{list(x.shape)}")
     return None
 
 

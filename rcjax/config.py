@@ -155,14 +155,7 @@ def _floats(key: str, value: Any) -> list[float]:
     for v in values:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ConfigError(f"{key}={v!r} must be a number (or a list of numbers)")
-    values = [float(v) for v in values]
-    if len(set(values)) < len(values):
-        # Two runs of one seed with the same settings are one run trained twice
-        # (and counted twice in a report's mean over runs).
-        repeated = next(v for v in values if values.count(v) > 1)
-        raise ConfigError(f"{key}={value!r} repeats {repeated:g}; a sweep's values must "
-                          "differ (more seeds: seeds=N)")
-    return values
+    return [float(v) for v in values]
 
 
 def check_keys(keys) -> None:
@@ -256,6 +249,12 @@ def _sweep(s: dict, algo: str, modes: list[str]) -> dict[str, list]:
         if s[key] is None:
             raise ConfigError(f"{key} needs a value")
         values[key] = [_leaf(key, v) for v in _floats(key, s[key])]
+        if len(set(values[key])) < len(values[key]):
+            # Two runs of one seed with the same settings are one run trained
+            # twice (and counted twice in a report's mean over runs).
+            repeated = next(v for v in values[key] if values[key].count(v) > 1)
+            raise ConfigError(f"{key}={s[key]!r} repeats {repeated:g}; a sweep's values must "
+                              "differ (more seeds: seeds=N)")
     names = [k for k in AGENT_LEAVES[algo] + CURRICULUM_LEAVES if k != "w_target"]
     return {"w_target": values["w_target"], "curriculum": modes,
             **{key: values[key] for key in names}}

@@ -319,11 +319,11 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         # Ctrl-C reached the programs too: each checkpoints its chunk and
         # stops. Wait for them; start none of those still waiting.
         pool.shutdown(wait=True, cancel_futures=True)
-        stop.set()
         print("reproduce: stopped; run the same command again to resume", file=sys.stderr)
         return len(cmds) - sum(1 for f in futures if not f.cancelled() and f.result() == 0)
+    finally:
+        stop.set()
     pool.shutdown()
-    stop.set()
     return sum(code != 0 for code in codes)
 
 
@@ -639,7 +639,8 @@ def report(exp: Experiment, root: str) -> str:
     if short:
         lines += ["Cells marked * are shortened runs: " + "; ".join(
             f"{t:,} of the protocol's {p:,} steps per run" for t, p in short) + ".", ""]
-    failed = [f"{env} {job}" + (f" w_target {w:g}" if len({k[2] for k in groups}) > 1 else "")
+    several_w = len({w for _, _, w in groups}) > 1
+    failed = [f"{env} {job}" + (f" w_target {w:g}" if several_w else "")
               + f", seed {seed} at step {step:,}"
               for (env, job, w), g in groups.items() for seed, step in g["failed"]]
     if failed:
