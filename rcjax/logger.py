@@ -21,14 +21,11 @@ class MetricsLog:
         self.runs = list(runs)
         self.columns = None
         if resume_chunk is not None and os.path.exists(self.path):
-            with open(self.path, newline="") as f:
-                rows = list(csv.DictReader(f))
+            rows = _read_rows(self.path)
             self.columns = list(rows[0].keys()) if rows else None
-            with open(self.path, "w", newline="") as f:
-                if self.columns:
-                    writer = csv.DictWriter(f, self.columns)
-                    writer.writeheader()
-                    writer.writerows(r for r in rows if int(r["chunk"]) <= resume_chunk)
+            if self.columns:
+                _rewrite(self.path, self.columns,
+                         [r for r in rows if int(r["chunk"]) <= resume_chunk])
         elif os.path.exists(self.path):
             os.remove(self.path)
         self.writers = []
@@ -48,10 +45,14 @@ class MetricsLog:
         if self.columns is None:
             rest = sorted(set(rows[0]) - set(FIRST_COLUMNS))
             self.columns = [c for c in FIRST_COLUMNS if c in rows[0]] + rest
-            with open(self.path, "w", newline="") as f:
-                csv.DictWriter(f, self.columns).writeheader()
+            _rewrite(self.path, self.columns, [])
+        elif new := sorted(set(rows[0]) - set(self.columns)):
+            # A run resumed by a version that logs more: widen the header rather
+            # than drop the new metrics; earlier rows read back as NaN there.
+            self.columns = self.columns + new
+            _rewrite(self.path, self.columns, _read_rows(self.path))
         with open(self.path, "a", newline="") as f:
-            csv.DictWriter(f, self.columns, extrasaction="ignore").writerows(rows)
+            csv.DictWriter(f, self.columns).writerows(rows)
         for writer, row in zip(self.writers, rows):
             for k, v in row.items():
                 if k not in ("chunk", "run", "seed", "step") and isinstance(v, float) \
@@ -70,8 +71,7 @@ def read_history(run_dir: str, num_runs: int, missing_ok: bool = False
     With ``missing_ok``, a run without the file yet has an empty history."""
     if missing_ok and not os.path.exists(os.path.join(run_dir, "metrics.csv")):
         return {}
-    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = _read_rows(os.path.join(run_dir, "metrics.csv"))
     out = {}
     for name in rows[0] if rows else ():
         try:
@@ -80,6 +80,21 @@ def read_history(run_dir: str, num_runs: int, missing_ok: bool = False
             continue
         out[name] = np.asarray(values).reshape(-1, num_runs)
     return out
+
+
+def _read_rows(path: str) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _rewrite(path: str, columns: list[str], rows) -> None:
+    """Replace ``path`` whole or not at all: a kill mid-write keeps the old file."""
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
 
 
 def _scalar(x):
