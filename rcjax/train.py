@@ -225,6 +225,41 @@ def summary(exp: Experiment, history: dict, last_steps: int = 50_000) -> str:
     return "\n".join(lines)
 
 
+def never_switched(exp: Experiment, history: dict) -> list[str]:
+    """One line per curriculum run still in phase 0 at its last chunk, saying how
+    near its switch came: an unreachable threshold (``gamma_rbase`` above any
+    ``r_base`` the env gives, ``t_fixed`` past the run) leaves the run on ``r_base``
+    alone, and the table's phase column alone does not say why."""
+    cfg, hp = exp.train.curriculum, exp.hparams.curriculum
+    if not history.get("phase", np.zeros(0)).size:
+        return []
+    chunks, steps = len(history["phase"]), int(np.max(history["step"]))
+    lines = []
+    for i, run in enumerate(exp.runs):
+        if run.get("curriculum", cfg.mode) != "rc" or history["phase"][-1, i] > 0:
+            continue
+        if cfg.switch == "fixed":
+            why = f"t_fixed={float(hp.t_fixed[i]):g} is past its last step {steps}"
+        elif cfg.switch == "base_reward":
+            why = (f"its highest chunk r_base {np.nanmax(history['r_base'][:, i]):.4g} is "
+                   f"below gamma_rbase={float(hp.gamma_rbase[i]):g}")
+        elif cfg.switch == "actor_fit":
+            fit = history["actor_fit_loss"][:, i]
+            low = np.nanmin(fit) if np.isfinite(fit).any() else math.nan
+            why = (f"actor_fit_loss < gamma_fit={float(hp.gamma_fit[i]):g} never held on "
+                   f"m_fit={cfg.m_fit} chunks in a row (lowest {low:.4g})")
+        else:
+            earliest = cfg.history_len + cfg.m_slope - 1
+            why = (f"its {chunks} chunks end before chunk {earliest}, the earliest it can fire"
+                   if chunks < earliest else
+                   f"slope < eps_slope={float(hp.eps_slope[i]):g} with r_base > "
+                   f"baseline_factor={float(hp.baseline_factor[i]):g} x its prefill's never "
+                   f"held on m_slope={cfg.m_slope} chunks in a row")
+        lines.append(f"rcjax: run {run['run']} (seed {run['seed']}) never left phase 0 "
+                     f"(switch={cfg.switch}: {why}); it trained on r_base alone (w = 0)")
+    return lines
+
+
 def _settings_from_hydra(cfg) -> tuple[dict, list[str]]:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
@@ -291,6 +326,8 @@ def _main(cfg) -> None:
     whole = read_history(run_dir, exp.num_runs, missing_ok=True)
     if history:  # from metrics.csv: the whole run, not only this process's chunks
         print(summary(exp, whole))
+        for line in never_switched(exp, whole):
+            print(line, file=sys.stderr)
     failed = np.flatnonzero(_failed_in(whole, exp.num_runs))
     if failed.size:
         print(f"rcjax: {failed.size} of {exp.num_runs} run(s) failed (went non-finite): run(s) "
