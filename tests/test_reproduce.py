@@ -160,6 +160,24 @@ def test_a_cell_with_a_run_that_went_non_finite_is_marked_and_named(tmp_path):
             "step 4,000.") in text
 
 
+def test_switch_steps_are_listed_and_a_curriculum_run_that_never_switched_is_marked(tmp_path):
+    # Job RC: seed 0 switches at step 3,000, seed 1 never (phase 0, t_switch -1
+    # throughout). Job base: baselines, t_switch 0, neither listed nor marked.
+    exp = reproduce.Experiment(name="sw", title="Switch", envs=("walker-run",),
+                               jobs={"RC": (), "base": ()}, metrics=("r_base",),
+                               last_steps=2000)
+    for job in ("RC", "base"):
+        _write_run(exp.run_dir(str(tmp_path), "walker-run", job), [
+            {"chunk": c, "step": 1000 * c, "run": s, "seed": s, "w_target": 0.5, "r_base": 1.0,
+             "t_switch": 0 if job == "base" else (3000 if s == 0 and c >= 3 else -1)}
+            for c in range(1, 7) for s in range(2)])
+    text = open(reproduce.report(exp, str(tmp_path))).read()
+    assert "| walker-run | 1.000 ± 0.000*‡ | 1.000 ± 0.000* |" in text
+    assert ("Switch steps of the curriculum runs (t_switch, by seed): walker-run RC 3,000, "
+            "never. Cells marked ‡ hold a curriculum run that never left phase 0: it trained "
+            "on r_base alone (w = 0) throughout.") in text
+
+
 TINY = ["hidden=[16]", "batch_size=16", "buffer_capacity=1000", "chunk_steps=100",
         "prefill_steps=200", "progress=false", "compile_cache=null", "tensorboard=false"]
 
@@ -191,8 +209,10 @@ def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path,
     finals = [np.mean([float(r["r_base"]) for r in rows
                        if r["seed"] == s and int(r["step"]) > 300]) for s in ("0", "1")]
     text = open(reproduce.report(exp, root)).read()
-    # 500 of the probe family's 20,000 steps: marked shortened.
-    assert f"| probe-action | {np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}* |" in text
+    # 500 of the probe family's 20,000 steps: marked shortened; and 5 chunks end
+    # before the convergence switch can fire, so the curriculum runs never switched.
+    assert f"| probe-action | {np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}*‡ |" in text
+    assert "(t_switch, by seed): probe-action RC-SAC never, never." in text
 
 
 def test_a_misspelt_key_in_a_config_fails_in_one_line(tmp_path, monkeypatch, capsys):

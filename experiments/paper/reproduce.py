@@ -448,7 +448,9 @@ def _history(run_dir: str) -> dict[str, np.ndarray]:
 
 def read_runs(run_dir: str, metrics) -> dict[int, dict]:
     """run index -> {"seed", "w_target", "curriculum", "failed_at" (the step of the
-    chunk where the run went non-finite, or None), "step": [chunks], metric: [chunks]}."""
+    chunk where the run went non-finite, or None), "t_switch" (at the last chunk: -1
+    for a curriculum run still in phase 0, 0 for a baseline; None where not logged),
+    "step": [chunks], metric: [chunks]}."""
     if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
         raise ReproduceError(f"{run_dir} has no metrics.csv (run it first)")
     h = _history(run_dir)
@@ -470,6 +472,7 @@ def read_runs(run_dir: str, metrics) -> dict[int, dict]:
     return {i: {"seed": int(h["seed"][0, i]), "w_target": float(h["w_target"][0, i]),
                 "curriculum": modes.get(i),
                 "failed_at": int(h["step"][failed[:, i], i][0]) if failed[:, i].any() else None,
+                "t_switch": int(h["t_switch"][-1, i]) if "t_switch" in h else None,
                 "step": h["step"][:, i].astype(int), **{m: v[:, i] for m, v in values.items()}}
             for i in range(h["run"].shape[1])}
 
@@ -529,9 +532,11 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
                 g = groups.setdefault((env, job, one["w_target"]),
                                       {"final": defaultdict(list), "curves": defaultdict(list),
                                        "step": one["step"], "total": int(one["step"][-1]),
-                                       "protocol": protocol, "failed": []})
+                                       "protocol": protocol, "failed": [], "switch": []})
                 if one["failed_at"] is not None:
                     g["failed"].append((one["seed"], one["failed_at"]))
+                if one["t_switch"] not in (None, 0):  # a curriculum run's
+                    g["switch"].append((one["seed"], one["t_switch"]))
                 for m in exp.metrics:
                     g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
                     g["curves"][m].append(one[m])
@@ -563,7 +568,9 @@ def table(exp: Experiment, groups: dict, metric: str) -> str:
                     continue
                 per_job[job].append(mean)
                 theirs = exp.paper_cell(metric, env, job, w)
-                short = ("*" if g["total"] < g["protocol"] else "") + ("†" if g["failed"] else "")
+                short = "".join(mark for mark, holds in (
+                    ("*", g["total"] < g["protocol"]), ("†", g["failed"]),
+                    ("‡", any(t < 0 for _, t in g["switch"]))) if holds)
                 spread = f" ± {std:.3f}" if n > 1 else " (1 seed)"
                 cells.append(f"{mean:.3f}{spread}{short}"
                              + (f" (paper {theirs})" if theirs is not None else ""))
@@ -647,6 +654,13 @@ def report(exp: Experiment, root: str) -> str:
         lines += ["Cells marked † hold a run that went non-finite; it kept its last finite "
                   "networks from then on, and its numbers are in the cell's mean: "
                   + "; ".join(failed) + ".", ""]
+    switches = [f"{env} {job}" + (f" w_target {w:g}" if several_w else "") + " "
+                + ", ".join(f"{t:,}" if t > 0 else "never" for _, t in sorted(g["switch"]))
+                for (env, job, w), g in groups.items() if g["switch"]]
+    if switches:
+        lines += ["Switch steps of the curriculum runs (t_switch, by seed): "
+                  + "; ".join(switches) + ". Cells marked ‡ hold a curriculum run that never "
+                  "left phase 0: it trained on r_base alone (w = 0) throughout.", ""]
     if missing:
         lines += [f"Not run yet ({len(missing)}, left out): "
                   + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
