@@ -143,16 +143,22 @@ def test_report_means_the_last_steps_then_seeds(tmp_path):
     assert not os.path.exists(tmp_path / "synthetic" / "success_rate.png")
 
 
+def _write_flat_runs(exp, root, columns):
+    """Each job of ``exp`` on walker-run: seeds 0 and 1, six 1000-step chunks of
+    r_base 1, and the ``columns(job, seed, chunk)`` of each row."""
+    for job in exp.jobs:
+        _write_run(exp.run_dir(str(root), "walker-run", job), [
+            {"chunk": c, "step": 1000 * c, "run": s, "seed": s, "w_target": 0.5, "r_base": 1.0,
+             **columns(job, s, c)} for c in range(1, 7) for s in range(2)])
+
+
 def test_a_cell_with_a_run_that_went_non_finite_is_marked_and_named(tmp_path):
     # Seed 1 of job A fails in chunk 4: its networks froze there, and its
     # numbers stay in the mean, so the cell says so.
     exp = reproduce.Experiment(name="nan", title="NaN", envs=("walker-run",),
                                jobs={"A": (), "B": ()}, metrics=("r_base",), last_steps=2000)
-    for job in ("A", "B"):
-        _write_run(exp.run_dir(str(tmp_path), "walker-run", job), [
-            {"chunk": c, "step": 1000 * c, "run": s, "seed": s, "w_target": 0.5, "r_base": 1.0,
-             "failed": float(job == "A" and s == 1 and c >= 4)}
-            for c in range(1, 7) for s in range(2)])
+    _write_flat_runs(exp, tmp_path, lambda job, s, c: {
+        "failed": float(job == "A" and s == 1 and c >= 4)})
     text = open(reproduce.report(exp, str(tmp_path))).read()
     assert "| walker-run | 1.000 ± 0.000*† | 1.000 ± 0.000* |" in text
     assert ("Cells marked † hold a run that went non-finite; it kept its last finite networks "
@@ -166,11 +172,8 @@ def test_switch_steps_are_listed_and_a_curriculum_run_that_never_switched_is_mar
     exp = reproduce.Experiment(name="sw", title="Switch", envs=("walker-run",),
                                jobs={"RC": (), "base": ()}, metrics=("r_base",),
                                last_steps=2000)
-    for job in ("RC", "base"):
-        _write_run(exp.run_dir(str(tmp_path), "walker-run", job), [
-            {"chunk": c, "step": 1000 * c, "run": s, "seed": s, "w_target": 0.5, "r_base": 1.0,
-             "t_switch": 0 if job == "base" else (3000 if s == 0 and c >= 3 else -1)}
-            for c in range(1, 7) for s in range(2)])
+    _write_flat_runs(exp, tmp_path, lambda job, s, c: {
+        "t_switch": 0 if job == "base" else (3000 if s == 0 and c >= 3 else -1)})
     text = open(reproduce.report(exp, str(tmp_path))).read()
     assert "| walker-run | 1.000 ± 0.000*‡ | 1.000 ± 0.000* |" in text
     assert ("Switch steps of the curriculum runs (t_switch, by seed): walker-run RC 3,000, "
