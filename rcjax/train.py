@@ -324,9 +324,12 @@ def _main(cfg) -> None:
         chunks_per_call=int(settings["chunks_per_call"]), devices=devices,
     )
     whole = read_history(run_dir, exp.num_runs, missing_ok=True)
+    chunks = whole.get("chunk")
+    finished = chunks is not None and chunks.size > 0 and \
+        int(np.max(chunks)) >= exp.total_steps // exp.train.chunk_steps
     if history:  # from metrics.csv: the whole run, not only this process's chunks
         print(summary(exp, whole))
-        for line in never_switched(exp, whole):
+        for line in never_switched(exp, whole) if finished else ():
             print(line, file=sys.stderr)
     failed = np.flatnonzero(_failed_in(whole, exp.num_runs))
     if failed.size:
@@ -334,9 +337,7 @@ def _main(cfg) -> None:
               f"{', '.join(str(i) for i in failed)}; see the 'failed' column of "
               f"{os.path.join(run_dir, 'metrics.csv')}", file=sys.stderr)
         raise SystemExit(3)
-    chunks = whole.get("chunk")
-    if chunks is None or not chunks.size or \
-            int(np.max(chunks)) < exp.total_steps // exp.train.chunk_steps:
+    if not finished:
         raise SystemExit(STOPPED)
 
 

@@ -35,6 +35,9 @@ def test_train_writes_config_metrics_tensorboard_and_checkpoints(tmp_path):
     assert len(os.listdir(run_dir / "tb")) == 4
     assert "5" in os.listdir(run_dir / "checkpoints")
     assert "r_base" in out.stdout  # the closing summary table
+    # 5 chunks end before the convergence switch can fire: every run is named.
+    assert out.stderr.count("never left phase 0 (switch=convergence: its 5 chunks end before "
+                            "chunk 103, the earliest it can fire)") == 4
 
 
 def test_resume_continues_from_the_last_checkpoint(tmp_path):
@@ -113,6 +116,7 @@ def test_ctrl_c_checkpoints_the_last_chunk_and_resume_finishes(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err  # stopped early: the shell's code for SIGINT
     assert f"resume={run_dir}" in err
+    assert "never left phase 0" not in err  # said of finished runs only
     chunks = len(read_csv(metrics))
     assert sorted(int(p) for p in os.listdir(run_dir / "checkpoints")) == [chunks]
     out = cli(f"resume={run_dir}", f"total_steps={(chunks + 2) * 100}")
