@@ -82,6 +82,14 @@ def read_history(run_dir: str, num_runs: int, missing_ok: bool = False
     return out
 
 
+def failed_chunks(history: dict[str, np.ndarray], num_runs: int) -> np.ndarray:
+    """``[chunks, num_runs]`` bool: the chunks a :func:`read_history` marks ``failed``
+    (went non-finite; from the first such chunk on, the run is stopped)."""
+    if "failed" not in history:
+        return np.zeros((len(history.get("chunk", ())), num_runs), bool)
+    return np.nan_to_num(history["failed"]) > 0
+
+
 def _read_rows(path: str) -> list[dict[str, str]]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))

@@ -28,7 +28,7 @@ from rcjax.config import (
     local_devices,
     resolve,
 )
-from rcjax.logger import MetricsLog, read_history
+from rcjax.logger import MetricsLog, failed_chunks, read_history
 from rcjax.trainer import Runner
 
 # Keys a resumed run may change; everything else comes from its config.yaml.
@@ -185,9 +185,7 @@ def _failed_runs(run_dir: str, num_runs: int) -> np.ndarray:
 
 
 def _failed_in(history: dict, num_runs: int) -> np.ndarray:
-    if "failed" not in history or not history["failed"].size:
-        return np.zeros(num_runs, bool)
-    return np.nan_to_num(history["failed"]).max(axis=0) > 0
+    return failed_chunks(history, num_runs).any(axis=0)
 
 
 def _progress_bar(exp: Experiment, done: int, enabled: bool):

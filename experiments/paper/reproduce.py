@@ -43,7 +43,7 @@ import envs
 from experiments.paper import estimate
 from rcjax.config import ConfigError, check_keys, resolve
 from rcjax.defaults import flat_defaults
-from rcjax.logger import read_history
+from rcjax.logger import failed_chunks, read_history
 from rcjax.train import RESUMABLE, STOPPED
 
 PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
@@ -468,7 +468,7 @@ def read_runs(run_dir: str, metrics) -> dict[int, dict]:
 
     values = {m: metric(m) for m in metrics}
     modes = _run_modes(run_dir)
-    failed = np.nan_to_num(h["failed"]) > 0 if "failed" in h else np.zeros_like(h["step"], bool)
+    failed = failed_chunks(h, h["run"].shape[1])
     return {i: {"seed": int(h["seed"][0, i]), "w_target": float(h["w_target"][0, i]),
                 "curriculum": modes.get(i),
                 "failed_at": int(h["step"][failed[:, i], i][0]) if failed[:, i].any() else None,
