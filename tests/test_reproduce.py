@@ -164,6 +164,7 @@ def test_a_cell_with_a_run_that_went_non_finite_is_marked_and_named(tmp_path):
     assert ("Cells marked † hold a run that went non-finite; it kept its last finite networks "
             "from then on, and its numbers are in the cell's mean: walker-run A, seed 1 at "
             "step 4,000.") in text
+    assert "‡" not in text and "Switch steps" not in text  # no t_switch column: no switch
 
 
 def test_switch_steps_are_listed_and_a_curriculum_run_that_never_switched_is_marked(tmp_path):
@@ -176,6 +177,7 @@ def test_switch_steps_are_listed_and_a_curriculum_run_that_never_switched_is_mar
         "t_switch": 0 if job == "base" else (3000 if s == 0 and c >= 3 else -1)})
     text = open(reproduce.report(exp, str(tmp_path))).read()
     assert "| walker-run | 1.000 ± 0.000*‡ | 1.000 ± 0.000* |" in text
+    assert text.count("‡") == 2  # the cell and the sentence saying what it means
     assert ("Switch steps of the curriculum runs (t_switch, by seed): walker-run RC 3,000, "
             "never. Cells marked ‡ hold a curriculum run that never left phase 0: it trained "
             "on r_base alone (w = 0) throughout.") in text

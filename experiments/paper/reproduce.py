@@ -658,9 +658,11 @@ def report(exp: Experiment, root: str) -> str:
                 + ", ".join(f"{t:,}" if t > 0 else "never" for _, t in sorted(g["switch"]))
                 for (env, job, w), g in groups.items() if g["switch"]]
     if switches:
+        never = any(t < 0 for g in groups.values() for _, t in g["switch"])
         lines += ["Switch steps of the curriculum runs (t_switch, by seed): "
-                  + "; ".join(switches) + ". Cells marked ‡ hold a curriculum run that never "
-                  "left phase 0: it trained on r_base alone (w = 0) throughout.", ""]
+                  + "; ".join(switches) + "." + (" Cells marked ‡ hold a curriculum run that "
+                  "never left phase 0: it trained on r_base alone (w = 0) throughout."
+                                                 if never else ""), ""]
     if missing:
         lines += [f"Not run yet ({len(missing)}, left out): "
                   + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
