@@ -9,7 +9,7 @@ anneal_steps: 200000
 w_target: 0.5
 seeds: 1
 seed: 0
-total_steps: 300000
+total_steps: 500000
 physics: mujoco
 physics_workers: null
 aux_formulation: normalized
@@ -48,7 +48,7 @@ expl_noise_end: 0.1
 expl_noise_steps: 0
 reset_pool: null
 reset_every: 10
-run_dir: /work/paper_runs/fig_rc_improve/cheetah-run/SAC+RC-SAC
+run_dir: runs/cpu/fig_rc_improve/cheetah-run/SAC+RC-SAC
 resume: null
 checkpoint_every: 50
 chunks_per_call: 1
