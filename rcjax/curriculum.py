@@ -73,6 +73,11 @@ class CurriculumConfig:
         """Chunks needed so that every rolling-mean point in the slope window is a full mean."""
         return self.smooth_window + self.slope_window - 1
 
+    @property
+    def earliest_convergence_chunk(self) -> int:
+        """The first chunk at which the convergence switch can fire (:func:`check_switch`)."""
+        return self.history_len + self.m_slope - 1
+
 
 @struct.dataclass
 class CurriculumParams:

@@ -229,7 +229,7 @@ def never_switched(exp: Experiment, history: dict) -> list[str]:
     ``r_base`` the env gives, ``t_fixed`` past the run) leaves the run on ``r_base``
     alone, and the table's phase column alone does not say why."""
     cfg, hp = exp.train.curriculum, exp.hparams.curriculum
-    if not history.get("phase", np.zeros(0)).size:
+    if "phase" not in history or not len(history["phase"]):
         return []
     chunks, steps = len(history["phase"]), int(np.max(history["step"]))
     lines = []
@@ -247,7 +247,7 @@ def never_switched(exp: Experiment, history: dict) -> list[str]:
             why = (f"actor_fit_loss < gamma_fit={float(hp.gamma_fit[i]):g} never held on "
                    f"m_fit={cfg.m_fit} chunks in a row (lowest {low:.4g})")
         else:
-            earliest = cfg.history_len + cfg.m_slope - 1
+            earliest = cfg.earliest_convergence_chunk
             why = (f"its {chunks} chunks end before chunk {earliest}, the earliest it can fire"
                    if chunks < earliest else
                    f"slope < eps_slope={float(hp.eps_slope[i]):g} with r_base > "
