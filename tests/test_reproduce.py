@@ -93,6 +93,29 @@ def test_an_unknown_experiment_fails_in_one_line(capsys):
     assert "fig_resets" in err and "\n" not in err
 
 
+def test_a_bad_override_fails_in_one_line_before_any_program_starts(tmp_path, capsys):
+    argv = ["run", "fig_rc_improve", "--env", "walker-run", "--root", str(tmp_path),
+            "--set", "total_steps=2000"]
+    assert reproduce.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("reproduce: error: ") and "\n" not in err
+    assert "total_steps=2000 is shorter than prefill_steps=10000" in err
+    assert not list(tmp_path.iterdir())  # nothing started
+
+
+def test_run_names_the_device_without_holding_it():
+    """A JAX client in the sweep's own process would keep 75 % of a GPU from
+    the programs it starts; the device is named by a child process."""
+    import subprocess
+    import sys
+
+    code = ("from experiments.paper import reproduce; from jax._src import xla_bridge; "
+            "print(reproduce.device_name(), xla_bridge.backends_are_initialized())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    assert out.stdout.split() == ["cpu", "False"]
+
+
 def test_smoothing_is_scipys_savitzky_golay_with_the_papers_window():
     y = np.random.default_rng(0).normal(size=500).cumsum()
     np.testing.assert_array_equal(reproduce.smooth(y, 200), savgol_filter(y, 200, 2))

@@ -379,7 +379,10 @@ def _program(run_dir: str, args) -> tuple[str, str | None, int, int, str]:
     else:
         settings, done = flat_defaults(**flat), 0
     settings["resume"] = None
-    cfg = resolve(settings)
+    try:
+        cfg = resolve(settings)
+    except ConfigError as e:
+        raise ReproduceError(f"{run_dir}: {e}") from None
     return (cfg.env_name, cfg.env_kwargs.get("physics"), cfg.num_runs,
             cfg.total_steps - done, cfg.train.algo)
 
@@ -397,15 +400,11 @@ def _worker_share(run_dir: str, args, jobs: int) -> list[str]:
 def estimate_lines(todo, jobs: int, rates=None, device: str | None = None) -> list[str]:
     """The wall time ``run`` expects, from the benchmarks' rates on this device
     (``experiments/paper/estimate.py``)."""
-    if device is None:
-        import jax
-
-        d = jax.devices()[0]
-        device = getattr(d, "device_kind", d.platform)
+    programs = [_program(run_dir, args) for run_dir, args in todo]  # a bad config stops here
+    device = device_name() if device is None else device
     rates = estimate.load_rates() if rates is None else rates
     seconds, unknown, borrowed = [], [], set()
-    for run_dir, args in todo:
-        env, physics, runs, steps, algo = _program(run_dir, args)
+    for env, physics, runs, steps, algo in programs:
         r = estimate.rate(rates, device, env, physics, runs, algo)
         if r is None:
             unknown.append(f"{env}" + (f" ({physics})" if physics else "") + f" x{runs}")
@@ -428,6 +427,20 @@ def estimate_lines(todo, jobs: int, rates=None, device: str | None = None) -> li
         lines.append(f"no measured rate on {device} for: {', '.join(sorted(set(unknown)))} "
                      "(python -m experiments.bench.bench_agent_steps adds one)")
     return lines
+
+
+def device_name() -> str:
+    """The first JAX device's kind (its platform where it has none), asked of a
+    child process: a JAX client in this process would hold its share of the
+    card (75 % by default) for as long as the programs it starts run."""
+    query = ("import jax; d = jax.devices()[0]; "
+             "print(getattr(d, 'device_kind', None) or d.platform)")
+    env = dict(os.environ, XLA_PYTHON_CLIENT_PREALLOCATE="false")
+    out = subprocess.run([sys.executable, "-c", query], env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        last = (out.stderr.strip().splitlines() or ["no output"])[-1]
+        raise ReproduceError(f"cannot list the JAX devices: {last}")
+    return out.stdout.strip().splitlines()[-1]
 
 
 def _hours(seconds: float) -> str:
