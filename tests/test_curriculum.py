@@ -330,6 +330,8 @@ def test_convergence_never_before_history_is_full(smooth, window, m):
     s = run_np(cfg, r_base=means, r_base_init=0.05)
     expected_fire = (smooth + window - 1) - 1 + (m - 1)
     assert first(s.phase == 1) == expected_fire
+    # The chunk count the trainer's "never left phase 0" message names (1-based).
+    assert cfg.earliest_convergence_chunk == expected_fire + 1
     assert np.all(s.streak[:smooth + window - 2] == 0)
     oracle, _ = convergence_oracle(means, 0.05, m=m, smooth=smooth, window=window)
     assert len(oracle) - 1 == expected_fire
