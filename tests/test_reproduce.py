@@ -365,6 +365,7 @@ def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path,
         return SimpleNamespace(returncode=reproduce.STOPPED)
 
     monkeypatch.setattr(reproduce.subprocess, "run", ctrl_c)
+    monkeypatch.setattr(reproduce, "device_name", lambda: "cpu")  # its own child, not a program
     assert reproduce.run(exp, str(tmp_path), ["total_steps=300"]) == 2
     out, err = capsys.readouterr()
     assert len(started) == 1  # B, still waiting, is not started
