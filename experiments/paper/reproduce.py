@@ -266,10 +266,13 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
                 os.path.exists(os.path.join(run_dir, "config.yaml")):
             print(f"starting {run_dir} afresh: it stopped before its first checkpoint",
                   file=sys.stderr, flush=True)
-        todo.append((run_dir, args + _worker_share(run_dir, args, jobs)))
+        todo.append((run_dir, args))
     if not todo:
         return 0
-    for line in estimate_lines(todo, jobs):
+    programs = [_program(run_dir, args) for run_dir, args in todo]  # a bad config stops here
+    todo = [(run_dir, args + _worker_share(physics, args, jobs))
+            for (run_dir, args), (_, physics, *_) in zip(todo, programs)]
+    for line in estimate_lines(todo, jobs, programs=programs):
         print(line, flush=True)
     cmds = [(run_dir, [sys.executable, "-m", "rcjax.train", *args]) for run_dir, args in todo]
     if dry_run:
@@ -387,20 +390,21 @@ def _program(run_dir: str, args) -> tuple[str, str | None, int, int, str]:
             cfg.total_steps - done, cfg.train.algo)
 
 
-def _worker_share(run_dir: str, args, jobs: int) -> list[str]:
+def _worker_share(physics: str | None, args, jobs: int) -> list[str]:
     """With several programs at once, ``physics=mujoco`` ones split the cores
     (a result never depends on the worker count)."""
-    if jobs == 1 or any(a.startswith("physics_workers=") for a in args):
-        return []
-    if _program(run_dir, args)[1] != "mujoco":
+    if jobs == 1 or physics != "mujoco" or any(a.startswith("physics_workers=") for a in args):
         return []
     return [f"physics_workers={max(1, (os.cpu_count() or 1) // jobs)}"]
 
 
-def estimate_lines(todo, jobs: int, rates=None, device: str | None = None) -> list[str]:
+def estimate_lines(todo, jobs: int, rates=None, device: str | None = None,
+                   programs=None) -> list[str]:
     """The wall time ``run`` expects, from the benchmarks' rates on this device
-    (``experiments/paper/estimate.py``)."""
-    programs = [_program(run_dir, args) for run_dir, args in todo]  # a bad config stops here
+    (``experiments/paper/estimate.py``); ``programs``: ``todo``'s :func:`_program`
+    where the caller has them already."""
+    if programs is None:
+        programs = [_program(run_dir, args) for run_dir, args in todo]
     device = device_name() if device is None else device
     rates = estimate.load_rates() if rates is None else rates
     seconds, unknown, borrowed = [], [], set()
