@@ -441,6 +441,73 @@ def test_the_estimate_reads_rcjax_s_records_only(tmp_path):
     assert {r.algo for r in estimate.load_rates()} <= set(CHOICES["algo"])
 
 
+def test_the_speedup_curve_is_linear_between_the_measured_k_and_capped():
+    """Hand values: 1 at n = 1; measured 3 at 1.5 gives 1.25 at 2 and holds
+    1.5 beyond 3; a measured value above n is cut to n."""
+    curve = estimate.SpeedupCurve(((3, 1.5),))
+    assert [curve(n) for n in (1, 2, 3, 5)] == [1.0, 1.25, 1.5, 1.5]
+    assert estimate.SpeedupCurve(((2, 0.9), (4, 1.7)))(3) == pytest.approx(1.3)
+    assert estimate.SpeedupCurve(((2, 2.5),))(2) == 2.0
+    assert str(estimate.SpeedupCurve(((2, 1.88), (4, 2.74)))) == "2 at 1.88x, 4 at 2.74x"
+
+
+def test_the_speedup_curve_is_the_cards_and_physics_own_and_prefers_long_programs():
+    shared = [estimate.Sharing("card", "mujoco", 2, 1.9, 30000),
+              estimate.Sharing("card", "mujoco", 2, 1.5, 500000),
+              estimate.Sharing("card", "mujoco", 2, 1.7, 500000),
+              estimate.Sharing("card", None, 2, 0.9, 500000),
+              estimate.Sharing("other", "mujoco", 4, 3.0, 500000)]
+    assert estimate.speedup_curve(shared, "card", "mujoco").points == ((2, pytest.approx(1.6)),)
+    assert estimate.speedup_curve(shared, "card", None).points == ((2, 0.9),)
+    assert estimate.speedup_curve(shared, "card", "fast") is None
+    assert estimate.speedup_curve(shared, "nothing", "mujoco") is None
+
+
+def test_a_sweep_plays_out_k_at_a_time_at_the_measured_pace():
+    """Hand-computed. 100, 50 and 80 s alone, 2 at a time, no slowing: the
+    50 ends at 50, the 80 starts, the 100 ends at 100, the 80 (30 left) at
+    130. With 2 side by side at 1.0x (each at half pace): 100 and 50 s end at
+    100 (the 50) and 100 + 50 = 150, as one after the other."""
+    assert estimate.sweep_seconds([100.0, 50.0, 80.0], 2) == pytest.approx(130.0)
+    assert estimate.sweep_seconds([100.0, 50.0], 2, estimate.SpeedupCurve(((2, 1.0),))) == \
+        pytest.approx(150.0)
+    assert estimate.sweep_seconds([100.0, 50.0, 80.0], 1) == pytest.approx(230.0)
+    assert estimate.sweep_seconds([], 3) == 0.0
+
+
+def test_the_estimate_with_jobs_uses_the_measured_slowing():
+    """Two 1-run walker-run programs of 6000 steps at 100 agent-steps/s (no
+    compile): 60 s each, 120 s in a row; measured 2 at 1.5x: each at 0.75
+    pace, both end at 80 s (1 min)."""
+    rates = [estimate.Rate("card", "walker-run", "mujoco", 1, 100.0, 0.0)]
+    todo = [("/unused", ["env=walker-run", "total_steps=6000", "chunk_steps=100",
+                         "prefill_steps=100", f"run_dir=/unused{i}"]) for i in range(2)]
+    sharing = [estimate.Sharing("card", "mujoco", 2, 1.5, 1000)]
+    lines = reproduce.estimate_lines(todo, 2, rates=rates, device="card", sharing=sharing)
+    assert lines[1] == ("estimated wall time of the 2 with a measured rate: 2 min one after "
+                        "another, about 1 min with 2 at a time (programs side by side on this "
+                        "card, measured: 2 at 1.50x one alone) (rates: experiments/bench/results)")
+    lines = reproduce.estimate_lines(todo, 2, rates=rates, device="card", sharing=[])
+    assert lines[1].endswith("about 1 min with 2 at a time if they do not slow each other "
+                             "(rates: experiments/bench/results)")
+
+
+def test_the_sharing_records_are_read_apart_from_the_rates(tmp_path):
+    import json
+
+    rec = {"kind": "jobs", "device": "card", "physics": "mujoco", "jobs": 3, "speedup": 1.72,
+           "steps": 500000}
+    (tmp_path / "jobs.jsonl").write_text(json.dumps(rec) + "\n" + json.dumps(
+        {"kind": "rcjax", "env": "walker-run", "runs": 1, "agent_steps_per_s": 5.0,
+         "device": "card"}))
+    assert estimate.load_sharing(str(tmp_path)) == [
+        estimate.Sharing("card", "mujoco", 3, 1.72, 500000)]
+    assert [r.env for r in estimate.load_rates(str(tmp_path))] == ["walker-run"]
+    # The repository's own: three host-physics programs on an H100.
+    h100 = estimate.speedup_curve(estimate.load_sharing(), "NVIDIA H100 80GB HBM3", "mujoco")
+    assert h100 is not None and h100(3) == pytest.approx(1.72)
+
+
 def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
     exp = reproduce.Experiment(
         name="beside", title="Beside", envs=("walker-run", "mobile-robot"),

@@ -6,6 +6,12 @@ protocol (``experiments/bench/results/``). A program of N runs and ``steps``
 steps each takes ``N * steps / rate(N)`` plus its compile; ``rate`` is
 interpolated log-log between the measured N (held at the nearest end outside
 them).
+
+Programs side by side (``reproduce run --jobs K``) share the card: records of
+``"kind": "jobs"`` give, per card and physics, the aggregate rate of K programs
+in flight over one program's rate alone (``speedup``). :func:`sweep_seconds`
+plays a sweep out with that curve: while n programs run, each advances at
+``speedup(n) / n`` of its rate alone.
 """
 
 from __future__ import annotations
@@ -35,9 +41,20 @@ class Rate:
     algo: str = "sac"
 
 
-def load_rates(results_dir: str = RESULTS_DIR) -> list[Rate]:
-    """Every agent-steps record under ``results_dir`` (``*.json`` lists, ``*.jsonl``)."""
-    rates = []
+@dataclass(frozen=True)
+class Sharing:
+    """K programs in flight on one card made ``speedup`` times the agent-steps/s
+    of one alone; ``steps``: each program's steps per run when measured."""
+
+    device: str
+    physics: str | None
+    jobs: int
+    speedup: float
+    steps: int
+
+
+def _records(results_dir: str):
+    """Every dict record under ``results_dir`` (``*.json`` lists, ``*.jsonl``)."""
     for path in sorted(glob.glob(os.path.join(results_dir, "**", "*.json*"), recursive=True)):
         with open(path) as f:
             text = f.read()
@@ -46,17 +63,95 @@ def load_rates(results_dir: str = RESULTS_DIR) -> list[Rate]:
                 [json.loads(line) for line in text.splitlines() if line.strip()]
         except json.JSONDecodeError:
             continue
-        for r in records if isinstance(records, list) else ():
-            # rcjax's own records: bench_suite also records the floor and Brax's,
-            # and bench_brax_sac writes Brax's with no "kind" (its algo says it).
-            if isinstance(r, dict) and r.get("kind", "rcjax") == "rcjax" and \
-                    str(r.get("algo", "sac")) in CHOICES["algo"] and \
-                    {"env", "runs", "agent_steps_per_s", "device"} <= set(r):
-                compile_s = r.get("compile_s", r.get("first_train_call_s")) or 0.0
-                rates.append(Rate(str(r["device"]), r["env"], r.get("physics"), int(r["runs"]),
-                                  float(r["agent_steps_per_s"]), float(compile_s),
-                                  str(r.get("algo", "sac"))))
+        if isinstance(records, list):
+            yield from (r for r in records if isinstance(r, dict))
+
+
+def load_rates(results_dir: str = RESULTS_DIR) -> list[Rate]:
+    """Every agent-steps record under ``results_dir``."""
+    rates = []
+    for r in _records(results_dir):
+        # rcjax's own records: bench_suite also records the floor and Brax's,
+        # and bench_brax_sac writes Brax's with no "kind" (its algo says it).
+        if r.get("kind", "rcjax") == "rcjax" and str(r.get("algo", "sac")) in CHOICES["algo"] and \
+                {"env", "runs", "agent_steps_per_s", "device"} <= set(r):
+            compile_s = r.get("compile_s", r.get("first_train_call_s")) or 0.0
+            rates.append(Rate(str(r["device"]), r["env"], r.get("physics"), int(r["runs"]),
+                              float(r["agent_steps_per_s"]), float(compile_s),
+                              str(r.get("algo", "sac"))))
     return rates
+
+
+def load_sharing(results_dir: str = RESULTS_DIR) -> list[Sharing]:
+    """Every ``"kind": "jobs"`` record under ``results_dir``."""
+    return [Sharing(str(r["device"]), r.get("physics"), int(r["jobs"]), float(r["speedup"]),
+                    int(r.get("steps", 0)))
+            for r in _records(results_dir)
+            if r.get("kind") == "jobs" and {"device", "jobs", "speedup"} <= set(r)]
+
+
+@dataclass(frozen=True)
+class SpeedupCurve:
+    """``curve(n)``: the speedup of n programs in flight: 1 at n = 1, linear
+    between the measured K (``points``), held at the largest measured K beyond
+    it, and never above n."""
+
+    points: tuple[tuple[int, float], ...]
+
+    def __call__(self, n: int) -> float:
+        ks = [1] + [k for k, _ in self.points]
+        vs = [1.0] + [v for _, v in self.points]
+        if n >= ks[-1]:
+            return min(vs[-1], n)
+        i = next(i for i, k in enumerate(ks) if k >= n)
+        if ks[i] == n:
+            return min(vs[i], n)
+        t = (n - ks[i - 1]) / (ks[i] - ks[i - 1])
+        return min((1 - t) * vs[i - 1] + t * vs[i], n)
+
+    def __str__(self) -> str:
+        return ", ".join(f"{k} at {v:.2f}x" for k, v in self.points)
+
+
+def speedup_curve(shared: list[Sharing], device: str, physics: str | None) -> SpeedupCurve | None:
+    """The measured curve of ``device`` and ``physics``; several records of one
+    K are averaged, the longest programs' where lengths differ (a short
+    program's compile and prefill overlap better than its updates). None
+    where nothing was measured."""
+    by_k: dict[int, list[Sharing]] = {}
+    for s in shared:
+        if s.device == device and s.physics == physics and s.jobs > 1:
+            by_k.setdefault(s.jobs, []).append(s)
+    if not by_k:
+        return None
+    points = []
+    for k in sorted(by_k):
+        longest = max(s.steps for s in by_k[k])
+        kept = [s.speedup for s in by_k[k] if s.steps == longest]
+        points.append((k, sum(kept) / len(kept)))
+    return SpeedupCurve(tuple(points))
+
+
+def sweep_seconds(seconds: list[float], jobs: int, curve=None) -> float:
+    """Wall time of programs that take ``seconds`` alone, started in order,
+    ``jobs`` at a time; while n run, each advances at ``curve(n) / n`` of its
+    rate alone (``curve=None``: at its full rate, as if they did not slow each
+    other)."""
+    left = list(seconds)
+    queue = list(range(len(left)))
+    running: list[int] = []
+    now = 0.0
+    while queue or running:
+        while queue and len(running) < jobs:
+            running.append(queue.pop(0))
+        n = len(running)
+        pace = 1.0 if curve is None else curve(n) / n
+        step = min(left[i] for i in running) / pace
+        now += step
+        for i in running:
+            left[i] -= step * pace
+        running = [i for i in running if left[i] > 1e-9]
+    return now
 
 
 def rate(rates: list[Rate], device: str, env: str, physics: str | None,

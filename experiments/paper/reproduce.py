@@ -399,32 +399,40 @@ def _worker_share(physics: str | None, args, jobs: int) -> list[str]:
 
 
 def estimate_lines(todo, jobs: int, rates=None, device: str | None = None,
-                   programs=None) -> list[str]:
+                   programs=None, sharing=None) -> list[str]:
     """The wall time ``run`` expects, from the benchmarks' rates on this device
-    (``experiments/paper/estimate.py``); ``programs``: ``todo``'s :func:`_program`
-    where the caller has them already."""
+    and, with ``jobs > 1``, how much programs side by side on it were measured
+    to slow each other (``experiments/paper/estimate.py``); ``programs``:
+    ``todo``'s :func:`_program` where the caller has them already."""
     if programs is None:
         programs = [_program(run_dir, args) for run_dir, args in todo]
     device = device_name() if device is None else device
     rates = estimate.load_rates() if rates is None else rates
-    seconds, unknown, borrowed = [], [], set()
+    seconds, unknown, borrowed, physics_timed = [], [], set(), set()
     for env, physics, runs, steps, algo in programs:
         r = estimate.rate(rates, device, env, physics, runs, algo)
         if r is None:
             unknown.append(f"{env}" + (f" ({physics})" if physics else "") + f" x{runs}")
         else:
             seconds.append(estimate.program_seconds(r, runs, steps))
+            physics_timed.add(physics)
             if r.algo != algo:
                 borrowed.add(f"{env} {algo} (timed as {r.algo})")
     lines = [f"{len(todo)} program(s) to run, {jobs} at a time, on {device}."]
     if seconds:
-        total = sum(seconds)
-        parallel = max(total / jobs, max(seconds))
+        side_by_side = ""
+        if jobs > 1:
+            sharing = estimate.load_sharing() if sharing is None else sharing
+            # One curve per physics: a sweep mixing them keeps the upper bound.
+            curve = estimate.speedup_curve(sharing, device, *physics_timed) \
+                if len(physics_timed) == 1 else None
+            parallel = estimate.sweep_seconds(seconds, jobs, curve)
+            side_by_side = f", about {_hours(parallel)} with {jobs} at a time " + (
+                "if they do not slow each other" if curve is None else
+                f"(programs side by side on this card, measured: {curve} one alone)")
         lines.append(f"estimated wall time of the {len(seconds)} with a measured rate: "
-                     f"{_hours(total)} one after another"
-                     + (f", about {_hours(parallel)} with {jobs} at a time if they do not "
-                        "slow each other" if jobs > 1 else "")
-                     + " (rates: experiments/bench/results)")
+                     f"{_hours(sum(seconds))} one after another{side_by_side}"
+                     " (rates: experiments/bench/results)")
     if borrowed:
         lines.append(f"no rate of their own algorithm for: {', '.join(sorted(borrowed))}")
     if unknown:
