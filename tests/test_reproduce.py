@@ -206,6 +206,30 @@ def test_switch_steps_are_listed_and_a_curriculum_run_that_never_switched_is_mar
             "on r_base alone (w = 0) throughout.") in text
 
 
+def test_a_curriculum_run_still_annealing_at_its_end_is_marked_with_its_w(tmp_path):
+    # Job RC, w rising 0.2 a chunk after the switch: seed 0 switched at 2,000
+    # and reached w_target 0.5 in chunk 5; seed 1 switched at 4,000 and ends
+    # (chunk 6) at w = 0.4. Baselines sit at w_target.
+    exp = reproduce.Experiment(name="an", title="Annealing", envs=("walker-run",),
+                               jobs={"RC": (), "base": ()}, metrics=("r_base",),
+                               last_steps=2000)
+
+    def columns(job, s, c):
+        if job == "base":
+            return {"t_switch": 0, "w": 0.5}
+        t = 2000 if s == 0 else 4000
+        return {"t_switch": t if 1000 * c >= t else -1,
+                "w": min(0.5, max(0.0, 0.2 * (c - t // 1000)))}
+
+    _write_flat_runs(exp, tmp_path, columns)
+    text = open(reproduce.report(exp, str(tmp_path))).read()
+    assert "| walker-run | 1.000 ± 0.000*§ | 1.000 ± 0.000* |" in text
+    assert ("Cells marked § hold a curriculum run that switched but had not reached w_target "
+            "at its last chunk, so its last steps trained on a smaller w: walker-run RC, "
+            "seed 1 at w = 0.400.") in text
+    assert "‡" not in text
+
+
 TINY = ["hidden=[16]", "batch_size=16", "buffer_capacity=1000", "chunk_steps=100",
         "prefill_steps=200", "progress=false", "compile_cache=null", "tensorboard=false"]
 
@@ -286,7 +310,8 @@ def test_a_joint_program_trains_both_jobs_and_the_report_splits_them(tmp_path):
                            and r["curriculum"] == mode and int(r["step"]) > 300])
                   for s in ("0", "1")]
         cells.append(f"{np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}*")
-    assert f"| probe-action | {cells[0]} | {cells[1]} |" in text
+    # RC-SAC switched at 300 (t_fixed) and anneals over 200k steps: still annealing (§).
+    assert f"| probe-action | {cells[0]} | {cells[1]}§ |" in text
 
 
 def test_jobs_run_programs_side_by_side_with_the_same_results(tmp_path, capsys):

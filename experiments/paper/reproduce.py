@@ -471,10 +471,15 @@ def _history(run_dir: str) -> dict[str, np.ndarray]:
     return {k: v.reshape(-1, n) for k, v in flat.items()}
 
 
+# A logged w is float32: a run at w_target may read a hair below it.
+_W_TOL = 1e-4
+
+
 def read_runs(run_dir: str, metrics) -> dict[int, dict]:
     """run index -> {"seed", "w_target", "curriculum", "failed_at" (the step of the
     chunk where the run went non-finite, or None), "t_switch" (at the last chunk: -1
     for a curriculum run still in phase 0, 0 for a baseline; None where not logged),
+    "w_end" (the reward weight at the last chunk; None where not logged),
     "step": [chunks], metric: [chunks]}."""
     if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
         raise ReproduceError(f"{run_dir} has no metrics.csv (run it first)")
@@ -498,6 +503,7 @@ def read_runs(run_dir: str, metrics) -> dict[int, dict]:
                 "curriculum": modes.get(i),
                 "failed_at": int(h["step"][failed[:, i], i][0]) if failed[:, i].any() else None,
                 "t_switch": int(h["t_switch"][-1, i]) if "t_switch" in h else None,
+                "w_end": float(h["w"][-1, i]) if "w" in h else None,
                 "step": h["step"][:, i].astype(int), **{m: v[:, i] for m, v in values.items()}}
             for i in range(h["run"].shape[1])}
 
@@ -557,11 +563,15 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
                 g = groups.setdefault((env, job, one["w_target"]),
                                       {"final": defaultdict(list), "curves": defaultdict(list),
                                        "step": one["step"], "total": int(one["step"][-1]),
-                                       "protocol": protocol, "failed": [], "switch": []})
+                                       "protocol": protocol, "failed": [], "switch": [],
+                                       "annealing": []})
                 if one["failed_at"] is not None:
                     g["failed"].append((one["seed"], one["failed_at"]))
                 if one["t_switch"] not in (None, 0):  # a curriculum run's
                     g["switch"].append((one["seed"], one["t_switch"]))
+                    if one["t_switch"] > 0 and one["w_end"] is not None and \
+                            one["w_end"] < one["w_target"] - _W_TOL:
+                        g["annealing"].append((one["seed"], one["w_end"]))
                 for m in exp.metrics:
                     g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
                     g["curves"][m].append(one[m])
@@ -595,7 +605,7 @@ def table(exp: Experiment, groups: dict, metric: str) -> str:
                 theirs = exp.paper_cell(metric, env, job, w)
                 short = "".join(mark for mark, holds in (
                     ("*", g["total"] < g["protocol"]), ("†", g["failed"]),
-                    ("‡", any(t < 0 for _, t in g["switch"]))) if holds)
+                    ("‡", any(t < 0 for _, t in g["switch"])), ("§", g["annealing"])) if holds)
                 spread = f" ± {std:.3f}" if n > 1 else " (1 seed)"
                 cells.append(f"{mean:.3f}{spread}{short}"
                              + (f" (paper {theirs})" if theirs is not None else ""))
@@ -688,6 +698,13 @@ def report(exp: Experiment, root: str) -> str:
                   + "; ".join(switches) + "." + (" Cells marked ‡ hold a curriculum run that "
                   "never left phase 0: it trained on r_base alone (w = 0) throughout."
                                                  if never else ""), ""]
+    annealing = [f"{env} {job}" + (f" w_target {w:g}" if several_w else "") + ", "
+                 + ", ".join(f"seed {seed} at w = {w_end:.3f}" for seed, w_end in g["annealing"])
+                 for (env, job, w), g in groups.items() if g["annealing"]]
+    if annealing:
+        lines += ["Cells marked § hold a curriculum run that switched but had not reached "
+                  "w_target at its last chunk, so its last steps trained on a smaller w: "
+                  + "; ".join(annealing) + ".", ""]
     if missing:
         lines += [f"Not run yet ({len(missing)}, left out): "
                   + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
