@@ -22,6 +22,8 @@ import math
 import os
 from dataclasses import dataclass
 
+import numpy as np
+
 from rcjax.config import CHOICES
 
 RESULTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
@@ -99,15 +101,8 @@ class SpeedupCurve:
     points: tuple[tuple[int, float], ...]
 
     def __call__(self, n: int) -> float:
-        ks = [1] + [k for k, _ in self.points]
-        vs = [1.0] + [v for _, v in self.points]
-        if n >= ks[-1]:
-            return min(vs[-1], n)
-        i = next(i for i, k in enumerate(ks) if k >= n)
-        if ks[i] == n:
-            return min(vs[i], n)
-        t = (n - ks[i - 1]) / (ks[i] - ks[i - 1])
-        return min((1 - t) * vs[i - 1] + t * vs[i], n)
+        ks, vs = zip((1, 1.0), *self.points)
+        return min(float(np.interp(n, ks, vs)), n)  # np.interp holds the last value
 
     def __str__(self) -> str:
         return ", ".join(f"{k} at {v:.2f}x" for k, v in self.points)

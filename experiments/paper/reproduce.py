@@ -682,14 +682,18 @@ def report(exp: Experiment, root: str) -> str:
         lines += ["Cells marked * are shortened runs: " + "; ".join(
             f"{t:,} of the protocol's {p:,} steps per run" for t, p in short) + ".", ""]
     several_w = len({w for _, _, w in groups}) > 1
-    failed = [f"{env} {job}" + (f" w_target {w:g}" if several_w else "")
+
+    def cell(env, job, w):
+        return f"{env} {job}" + (f" w_target {w:g}" if several_w else "")
+
+    failed = [cell(env, job, w)
               + f", seed {seed} at step {step:,}"
               for (env, job, w), g in groups.items() for seed, step in g["failed"]]
     if failed:
         lines += ["Cells marked † hold a run that went non-finite; it kept its last finite "
                   "networks from then on, and its numbers are in the cell's mean: "
                   + "; ".join(failed) + ".", ""]
-    switches = [f"{env} {job}" + (f" w_target {w:g}" if several_w else "") + " "
+    switches = [cell(env, job, w) + " "
                 + ", ".join(f"{t:,}" if t > 0 else "never" for _, t in sorted(g["switch"]))
                 for (env, job, w), g in groups.items() if g["switch"]]
     if switches:
@@ -698,7 +702,7 @@ def report(exp: Experiment, root: str) -> str:
                   + "; ".join(switches) + "." + (" Cells marked ‡ hold a curriculum run that "
                   "never left phase 0: it trained on r_base alone (w = 0) throughout."
                                                  if never else ""), ""]
-    annealing = [f"{env} {job}" + (f" w_target {w:g}" if several_w else "") + ", "
+    annealing = [cell(env, job, w) + ", "
                  + ", ".join(f"seed {seed} at w = {w_end:.3f}" for seed, w_end in g["annealing"])
                  for (env, job, w), g in groups.items() if g["annealing"]]
     if annealing:
