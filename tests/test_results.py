@@ -62,3 +62,58 @@ def test_committed_report_is_what_its_metrics_give(folder, tmp_path):
     # Every figure the report links is committed beside it.
     for png in re.findall(r"\]\(([^)]+\.png)\)", committed):
         assert os.path.exists(os.path.join(RESULTS, folder, png)), f"{folder}: {png}"
+
+
+_NUMBER = re.compile(r"-?\d+\.\d+(?: ± \d+\.\d+)?")
+
+
+def _tables(report: str):
+    """Every markdown table of a report, as rows of {column: cell}."""
+    tables, header = [], None
+    for line in report.splitlines() + [""]:
+        if not line.startswith("|"):
+            header = None
+            continue
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if header is None:
+            header = cells
+            tables.append([])
+        elif not set(line) <= set("|-"):
+            tables[-1].append(dict(zip(header, cells)))
+    return tables
+
+
+def _readme_rows():
+    """The README's results table: (task, w_target, algorithm, budget, baseline, RC)."""
+    readme = open(os.path.join(os.path.dirname(RESULTS), "..", "..", "README.md")).read()
+    (rows,) = [t for t in _tables(readme) if "paper RC" in (t[0] if t else {})]
+    out = []
+    for r in rows:
+        task, w = re.fullmatch(r"(\S+) \((\S+)\)", r["task (w_target)"]).groups()
+        out.append((task, float(w), r["algorithm"], r["steps, seeds, card"],
+                    _NUMBER.match(r["baseline"]).group(), _NUMBER.match(r["RC"]).group()))
+    return out
+
+
+@pytest.mark.parametrize("row", _readme_rows(), ids=lambda r: f"{r[0]}-{r[1]:g}-{r[2]}")
+def test_readme_results_row_is_in_a_committed_report(row):
+    """Each number of the README's results table is the r_w_target of a
+    committed report, in a folder named for the row's card, steps and seeds."""
+    task, w, algo, budget, baseline, rc = row
+    steps, seeds, card = (s.strip() for s in budget.split(","))
+    found = []
+    for folder in FOLDERS:
+        if not (folder.startswith(card.lower() + "-") and f"-{steps}-{seeds}seed" in folder):
+            continue
+        report = open(os.path.join(RESULTS, folder, "report.md")).read()
+        section = report.split("## r_w_target", 1)[-1]
+        for table in _tables(section)[:1]:
+            for r in table:
+                if r["env"] != task or float(r.get("w_target", w)) != w:
+                    continue
+                cells = (r.get(algo, ""), r.get(f"RC-{algo}", ""))
+                found.append((folder, *(_NUMBER.match(c).group() if _NUMBER.match(c) else None
+                                        for c in cells)))
+    assert (baseline, rc) in [f[1:] for f in found], (
+        f"README's {task} {algo} row ({baseline}, {rc}) is in no committed report; "
+        f"reports of {card}, {steps}, {seeds} seed(s) give {found}")
