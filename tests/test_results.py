@@ -1,7 +1,9 @@
-"""The committed results (``experiments/paper/results/``): each folder's
-``report.md`` is what ``reproduce report`` writes from the folder's own
-metrics, so no table there holds a number its metrics do not give."""
+"""The committed results (``experiments/paper/results/``) hold no number their
+metrics do not give: each folder's ``report.md`` is what ``reproduce report``
+writes from the folder's own metrics, the tables of its README are those
+metrics, and each row of the project README's results table is in a report."""
 
+import dataclasses
 import gzip
 import os
 import re
@@ -39,13 +41,14 @@ def test_every_results_folder_holds_its_programs():
         assert _programs(folder), f"{folder} has no config.yaml beside its metrics"
 
 
-@pytest.mark.parametrize("folder", FOLDERS)
-def test_committed_report_is_what_its_metrics_give(folder, tmp_path):
+def _staged(folder: str, root) -> reproduce.Experiment:
+    """The folder's programs copied under ``root`` as ``reproduce run`` lays
+    them out; returns its experiment, narrowed to those programs."""
     programs = _programs(folder)
     (name,) = {exp for exp, *_ in programs}
     exp = reproduce.load(name)
     for _, env, program, metrics in programs:
-        dst = tmp_path / name / env / program
+        dst = root / name / env / program
         dst.mkdir(parents=True)
         with (gzip.open if metrics.endswith(".gz") else open)(metrics, "rb") as src, \
                 open(dst / "metrics.csv", "wb") as out:
@@ -54,7 +57,12 @@ def test_committed_report_is_what_its_metrics_give(folder, tmp_path):
     labels = [p.label for p in exp.programs()
               if os.path.basename(exp.run_dir("", "", p.label)) in dirs]
     assert len(labels) == len(dirs), f"{folder}: a program directory names no program of {name}"
-    exp = reproduce.subset(exp, sorted({env for _, env, _, _ in programs}), labels)
+    return reproduce.subset(exp, sorted({env for _, env, _, _ in programs}), labels)
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_committed_report_is_what_its_metrics_give(folder, tmp_path):
+    exp = _staged(folder, tmp_path)
     written = open(reproduce.report(exp, str(tmp_path))).read()
     committed = open(os.path.join(RESULTS, folder, "report.md")).read()
     assert written.rstrip("\n") == committed.rstrip("\n"), (
@@ -117,3 +125,55 @@ def test_readme_results_row_is_in_a_committed_report(row):
     assert (baseline, rc) in [f[1:] for f in found], (
         f"README's {task} {algo} row ({baseline}, {rc}) is in no committed report; "
         f"reports of {card}, {steps}, {seeds} seed(s) give {found}")
+
+
+_METRICS = {"r_w_target": "r_w_target", "r_base": "r_base", "r_aux": "r_aux",
+            "success rate": "success_rate", "success_rate": "success_rate"}
+
+
+def _job(header: str, jobs) -> str | None:
+    """The job a README column is about: its first word is the job's algorithm
+    (SAC, RC-TD3, ...); further words pick among jobs that share it
+    ("RC-SAC in base": "RC-SAC outcome_in_base")."""
+    first, *rest = re.split(r"[ ,]+", header.replace("*", "").strip())
+    same = [j for j in jobs if j.split()[0] == first]
+    suffix = "_".join(rest[:2])
+    if len(same) > 1:
+        same = [j for j in same if suffix and j.endswith(suffix)]
+    return same[0] if len(same) == 1 else None
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_folder_readme_numbers_are_its_metrics(folder, tmp_path):
+    """The tables of a results folder's README (mean ± std over seeds of the
+    last 50k steps' means, by metric and job) are what its metrics give."""
+    exp = _staged(folder, tmp_path)
+    exp = dataclasses.replace(exp, metrics=tuple(sorted(set(_METRICS.values()))))
+    groups, _ = reproduce.collect(exp, str(tmp_path))
+    readme = open(os.path.join(RESULTS, folder, "README.md")).read()
+    checked = 0
+    for table in _tables(readme):
+        for row in table:
+            cells = list(row.values())
+            if cells[0] in exp.envs:  # a row per task: r_w_target
+                env, w, metric = cells[0], None, "r_w_target"
+            elif cells[0] in _METRICS:  # a row per metric, of the folder's one task
+                env, w, metric = exp.envs[0], None, _METRICS[cells[0]]
+            elif re.fullmatch(r"\d*\.\d+", cells[0]) and cells[1] in _METRICS:
+                env, w, metric = exp.envs[0], float(cells[0]), _METRICS[cells[1]]
+            else:
+                continue
+            for header, cell in row.items():
+                job = _job(header, exp.jobs)
+                number = _NUMBER.search(cell.replace("**", ""))
+                if job is None or number is None:
+                    continue
+                (g,) = [g for (e, j, gw), g in groups.items()
+                        if e == env and j == job and (w is None or abs(gw - w) < 1e-9)]
+                mean, std, n = reproduce.mean_std(g["final"][metric])
+                want = f"{mean:.3f}" + (f" ± {std:.3f}" if " ± " in number.group() else "")
+                assert number.group() == want, (
+                    f"{folder}/README.md: {env} {job} {metric} reads {number.group()}, "
+                    f"its metrics give {want}")
+                checked += 1
+    assert checked, f"{folder}/README.md has no table of its numbers"
