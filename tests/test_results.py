@@ -14,7 +14,8 @@ import yaml
 
 from experiments.paper import reproduce
 
-RESULTS = os.path.join(os.path.dirname(reproduce.__file__), "results")
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RESULTS = os.path.join(REPO, "experiments", "paper", "results")
 FOLDERS = sorted(d for d in os.listdir(RESULTS)
                  if os.path.exists(os.path.join(RESULTS, d, "report.md")))
 
@@ -93,7 +94,7 @@ def _tables(report: str):
 
 def _readme_rows():
     """The README's results table: (task, w_target, algorithm, budget, baseline, RC)."""
-    readme = open(os.path.join(os.path.dirname(RESULTS), "..", "..", "README.md")).read()
+    readme = open(os.path.join(REPO, "README.md")).read()
     (rows,) = [t for t in _tables(readme) if "paper RC" in (t[0] if t else {})]
     out = []
     for r in rows:
@@ -115,13 +116,13 @@ def test_readme_results_row_is_in_a_committed_report(row):
             continue
         report = open(os.path.join(RESULTS, folder, "report.md")).read()
         section = report.split("## r_w_target", 1)[-1]
-        for table in _tables(section)[:1]:
-            for r in table:
-                if r["env"] != task or float(r.get("w_target", w)) != w:
-                    continue
-                cells = (r.get(algo, ""), r.get(f"RC-{algo}", ""))
-                found.append((folder, *(_NUMBER.match(c).group() if _NUMBER.match(c) else None
-                                        for c in cells)))
+        tables = _tables(section)  # the first is the r_w_target table
+        for r in tables[0] if tables else []:
+            if r["env"] != task or float(r.get("w_target", w)) != w:
+                continue
+            cells = (r.get(algo, ""), r.get(f"RC-{algo}", ""))
+            found.append((folder, *(_NUMBER.match(c).group() if _NUMBER.match(c) else None
+                                    for c in cells)))
     assert (baseline, rc) in [f[1:] for f in found], (
         f"README's {task} {algo} row ({baseline}, {rc}) is in no committed report; "
         f"reports of {card}, {steps}, {seeds} seed(s) give {found}")
