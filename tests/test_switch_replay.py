@@ -91,3 +91,21 @@ def test_a_program_not_on_the_convergence_switch_is_refused(tmp_path):
     (tmp_path / "config.yaml").write_text(text.replace("switch: convergence", "switch: fixed"))
     with pytest.raises(ValueError, match="switch='fixed': only switch=convergence"):
         switch.replay(str(tmp_path))
+
+
+def test_the_command_prints_each_curriculum_run(capsys):
+    folder = os.path.join(RESULTS, "cpu-2026-12-23-reacher-hard-td3-500k-1seed")
+    switch.main([folder])
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].startswith("  run 1 seed 0: t_switch logged -1, replayed -1; longest streak "
+                             "in phase 0 9 chunks (460000-468000); mean slope over the last 50")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["/no/such/program"], "config.yaml"),
+    ([os.path.join(RESULTS, PROGRAMS[0]), "--last", "0"], "--last=0: must be at least 1"),
+])
+def test_the_command_names_what_is_wrong(argv, message, capsys):
+    with pytest.raises(SystemExit) as e:
+        switch.main(argv)
+    assert e.value.code == 2 and message in capsys.readouterr().err

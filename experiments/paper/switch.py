@@ -155,9 +155,11 @@ def replay(where: str) -> list[Replay]:
     settings, rows = _read(where)
     cfg = _config(settings)
     chunk_steps, prefill = settings["chunk_steps"], settings["prefill_steps"]
+    # A program of one curriculum mode logs no curriculum column.
+    mode = settings["curriculum"] if isinstance(settings["curriculum"], str) else "rc"
     per_run: dict[int, list[dict]] = {}
     for row in rows:
-        if row.get("curriculum", "rc") == "rc":
+        if row.get("curriculum", mode) == "rc":
             per_run.setdefault(int(row["run"]), []).append(row)
     runs = sorted(per_run)
     if not runs:
@@ -181,11 +183,13 @@ def replay(where: str) -> list[Replay]:
             for i, run in enumerate(runs)]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("program", nargs="+", help="directories with metrics.csv and config.yaml")
     p.add_argument("--last", type=int, default=50, help="chunks of phase 0 the mean slope spans")
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    if args.last < 1:
+        p.error(f"--last={args.last}: must be at least 1 chunk")
     for where in args.program:
         try:
             runs = replay(where)
