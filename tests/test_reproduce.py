@@ -398,6 +398,29 @@ def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path,
     assert err.strip().endswith("reproduce: stopped; run the same command again to resume")
 
 
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_program_stopped_alone_stops_the_sweep(tmp_path, monkeypatch, capsys, jobs):
+    # SIGTERM to one program (no Ctrl-C here): it checkpoints and exits 130, and
+    # the programs still waiting are not started.
+    from types import SimpleNamespace
+
+    exp = reproduce.Experiment(name="stop", title="Stop", envs=("probe-action",),
+                               jobs={k: (f"w_target={w}",) for k, w in
+                                     zip("ABCD", (0.125, 0.25, 0.5, 0.75))},
+                               common=TINY)
+    started = []
+
+    def stopped(cmd, **kw):
+        started.append(cmd)
+        return SimpleNamespace(returncode=reproduce.STOPPED)
+
+    monkeypatch.setattr(reproduce.subprocess, "run", stopped)
+    monkeypatch.setattr(reproduce, "device_name", lambda: "cpu")
+    assert reproduce.run(exp, str(tmp_path), ["total_steps=300"], jobs=jobs) == 4
+    assert 1 <= len(started) <= jobs  # only those already running when the first stopped
+    assert capsys.readouterr().out.count("stopped: ") == len(started)
+
+
 def test_programs_side_by_side_share_the_card_s_memory():
     assert reproduce.memory_share(1, {}) == {}
     assert reproduce.memory_share(2, {}) == {"XLA_PYTHON_CLIENT_PREALLOCATE": "false",

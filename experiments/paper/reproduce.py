@@ -250,7 +250,8 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
     with several, each one's output goes to ``<run_dir>/output.log`` and a
     line every ``progress_every`` seconds gives each running program's
     steps), after printing the estimated wall time; returns how many did not
-    finish (failed, or stopped by Ctrl-C)."""
+    finish (failed, or stopped by Ctrl-C). Once a program stops (Ctrl-C or
+    SIGTERM: it checkpoints and exits 130), none still waiting starts."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
     kept = [a for a in extra if not _resumable(a)]
@@ -282,9 +283,16 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
     env = dict(os.environ, **memory_share(jobs, os.environ))
 
     status = dict.fromkeys((run_dir for run_dir, _ in cmds), "queued")
+    # A program stopped by Ctrl-C (or SIGTERM) means the sweep stops: none still
+    # waiting starts, even where its thread takes it up before this process's own
+    # KeyboardInterrupt cancels the queue.
+    stopped = threading.Event()
 
     def one(run_dir: str, cmd: list[str]) -> int:
         """Runs one program; its exit code (130: stopped by Ctrl-C, checkpointed)."""
+        if stopped.is_set():
+            status[run_dir] = "ended"
+            return STOPPED
         status[run_dir] = "running"
         print(" ".join(cmd[1:]), flush=True)
         if jobs == 1:
@@ -294,6 +302,7 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
             with open(os.path.join(run_dir, "output.log"), "a") as log:
                 code = subprocess.run(cmd, env=env, stdout=log, stderr=log).returncode
         if code == STOPPED:
+            stopped.set()
             print(f"stopped: {run_dir} (checkpointed; run again to resume it)", flush=True)
         elif code != 0:
             print(f"failed: {run_dir}", file=sys.stderr, flush=True)
