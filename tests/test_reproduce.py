@@ -391,7 +391,12 @@ def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path,
 
     monkeypatch.setattr(reproduce.subprocess, "run", ctrl_c)
     monkeypatch.setattr(reproduce, "device_name", lambda: "cpu")  # its own child, not a program
-    assert reproduce.run(exp, str(tmp_path), ["total_steps=300"]) == 2
+    # Python's own Ctrl-C handler, whatever an earlier test in this process left.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        assert reproduce.run(exp, str(tmp_path), ["total_steps=300"]) == 2
+    finally:
+        signal.signal(signal.SIGINT, previous)
     out, err = capsys.readouterr()
     assert len(started) == 1  # B, still waiting, is not started
     assert f"stopped: {exp.run_dir(str(tmp_path), 'probe-action', 'A')} (checkpointed" in out
@@ -418,7 +423,9 @@ def test_a_program_stopped_alone_stops_the_sweep(tmp_path, monkeypatch, capsys, 
     monkeypatch.setattr(reproduce, "device_name", lambda: "cpu")
     assert reproduce.run(exp, str(tmp_path), ["total_steps=300"], jobs=jobs) == 4
     assert 1 <= len(started) <= jobs  # only those already running when the first stopped
-    assert capsys.readouterr().out.count("stopped: ") == len(started)
+    out, err = capsys.readouterr()
+    assert out.count("stopped: ") == len(started)
+    assert err.strip().endswith("reproduce: stopped; run the same command again to resume")
 
 
 def test_programs_side_by_side_share_the_card_s_memory():

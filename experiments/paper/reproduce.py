@@ -331,12 +331,17 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         # Ctrl-C reached the programs too: each checkpoints its chunk and
         # stops. Wait for them; start none of those still waiting.
         pool.shutdown(wait=True, cancel_futures=True)
-        print("reproduce: stopped; run the same command again to resume", file=sys.stderr)
+        print(STOPPED_LINE, file=sys.stderr)
         return len(cmds) - sum(1 for f in futures if not f.cancelled() and f.result() == 0)
     finally:
         stop.set()
     pool.shutdown()
+    if stopped.is_set():  # a program stopped, and this process saw no Ctrl-C of its own
+        print(STOPPED_LINE, file=sys.stderr)
     return sum(code != 0 for code in codes)
+
+
+STOPPED_LINE = "reproduce: stopped; run the same command again to resume"
 
 
 def _steps(n: int) -> str:
