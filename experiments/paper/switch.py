@@ -108,15 +108,11 @@ def replay_run(cfg: curriculum.CurriculumConfig, params: curriculum.CurriculumPa
         return tuple(x[0] for x in replay_run(
             cfg, jax.tree.map(lambda v: jnp.asarray(v)[None], params), r[None],
             chunk_steps=chunk_steps, prefill_chunks=prefill_chunks))
-    out = [_replay(cfg, jax.tree.map(partial(_row, i=i), params), jnp.asarray(r[i]),
+    out = [_replay(cfg, jax.tree.map(lambda v, i=i: v[i], params), jnp.asarray(r[i]),
                    chunk_steps=chunk_steps, prefill_chunks=min(prefill_chunks, r.shape[1]))
            for i in range(r.shape[0])]  # one run at a time: phase 1 skips the Huber fit
     slope, streak, phase = (np.stack([np.asarray(o[k]) for o in out]) for k in range(3))
     return slope, streak.astype(int), phase.astype(int)
-
-
-def _row(v, i):
-    return v[i]
 
 
 @partial(jax.jit, static_argnames=("cfg", "chunk_steps", "prefill_chunks"))
@@ -128,14 +124,13 @@ def _replay(cfg, params, r, chunk_steps, prefill_chunks):
                                   r_base_mean=r[i], actor_fit_loss=jnp.inf, can_switch=False)
 
     def phase0(state, step, r_i):
-        _, streak = curriculum.check_switch(cfg, params, state, step=step, r_base_mean=r_i,
-                                            actor_fit_loss=jnp.inf)
+        # update's streak is check_switch's for a chunk begun in phase 0.
         new = curriculum.update(cfg, params, state, step=step, r_base_mean=r_i,
                                 actor_fit_loss=jnp.inf)
         slope = curriculum.huber_slope(curriculum.rolling_mean(new.history, cfg.smooth_window),
                                        cfg.huber_epsilon)
         slope = jnp.where(new.count >= cfg.history_len, slope, jnp.nan)
-        return new, (slope, streak, new.phase)
+        return new, (slope, new.streak, new.phase)
 
     def phase1(state, step, r_i):  # phase 1 is never left: nothing to replay
         return state, (jnp.float32(jnp.nan), jnp.int32(0), state.phase)
