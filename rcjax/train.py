@@ -39,28 +39,34 @@ RESUMABLE = {"resume", "total_steps", "progress", "tensorboard", "checkpoint_eve
 # today's default.
 WRITTEN_BEFORE = {"physics": "faithful", "reward_formulation": "outcome_outside",
                   "reset_every": 1}
-STOPPED = 130  # the exit code after Ctrl-C stopped a run early (the shell's for SIGINT)
+STOPPED = 130  # the exit code after Ctrl-C or SIGTERM stopped a run early (the shell's for SIGINT)
 COMPILE_CACHE_BYTES = 4 * 2**30  # compile_cache's size, least recently used evicted first
 
 
 class _Interrupt:
-    """First Ctrl-C: finish the chunk, checkpoint, stop. Second: stop now."""
+    """First Ctrl-C or SIGTERM (``kill``, a batch scheduler's stop): finish the
+    chunk, checkpoint, stop. A second: stop now."""
+
+    SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
 
     def __init__(self):
         self.requested = False
 
     def __enter__(self):
-        self.previous = signal.signal(signal.SIGINT, self._handle)
+        self.previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
         return self
 
     def _handle(self, signum, frame):
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        print("\nrcjax: stopping after this chunk (Ctrl-C again to abort)", file=sys.stderr)
+        name = self.SIGNALS[signum]
+        print(f"\nrcjax: {name}: stopping after this chunk ({name} again to abort)",
+              file=sys.stderr)
 
     def __exit__(self, *exc):
-        signal.signal(signal.SIGINT, self.previous)
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
 
 
 def train(

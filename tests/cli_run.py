@@ -14,3 +14,57 @@ def cli(*args, cwd=None, timeout=600, **env_vars):
     env = dict(os.environ, JAX_PLATFORMS="cpu", **env_vars)
     return subprocess.run([sys.executable, "-m", "rcjax.train", *args], capture_output=True,
                           text=True, env=env, cwd=cwd, timeout=timeout)
+
+
+def group_commands(pgid: int) -> str:
+    """The command lines of process group ``pgid``'s processes, one a line (Linux /proc)."""
+    lines = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                # Fields after the parenthesised name: state, ppid, pgrp, ...
+                if int(f.read().rsplit(")", 1)[1].split()[2]) != pgid:
+                    continue
+            with open(f"/proc/{pid}/cmdline") as f:
+                lines.append(f.read().replace("\0", " ").strip())
+        except (OSError, IndexError, ValueError):
+            continue  # it ended meanwhile
+    return "\n".join(lines)
+
+
+def stop_midway(*args, run_dir, signum, after_rows: int, timeout=300):
+    """Start the CLI in a process group of its own, send ``signum`` to the whole
+    group (as a terminal's Ctrl-C or a batch scheduler's stop does, reaching
+    any worker processes too) once ``metrics.csv`` has ``after_rows`` rows, and
+    wait for it; returns ``(returncode, stderr, commands)``, ``commands`` being
+    the group's command lines just before the signal."""
+    import csv
+    import signal
+    import time
+
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    proc = subprocess.Popen([sys.executable, "-m", "rcjax.train", *args, f"run_dir={run_dir}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=env, start_new_session=True)
+    metrics = os.path.join(run_dir, "metrics.csv")
+    deadline = time.time() + timeout
+
+    def rows() -> int:
+        if not os.path.exists(metrics):
+            return 0
+        with open(metrics) as f:
+            return len(list(csv.DictReader(f)))
+
+    while time.time() < deadline and proc.poll() is None and rows() < after_rows:
+        time.sleep(0.5)
+    commands = group_commands(proc.pid)
+    try:
+        os.killpg(proc.pid, signum)
+    except ProcessLookupError:
+        pass  # it ended first: the caller's assertions say so
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+    return proc.returncode, err, commands

@@ -2,12 +2,10 @@
 
 import csv
 import os
-import subprocess
-import sys
 
 import pytest
 import yaml
-from cli_run import cli
+from cli_run import cli, stop_midway
 
 TINY = ["env=probe-action", "hidden=[16]", "batch_size=16", "buffer_capacity=1000",
         "chunk_steps=100", "prefill_steps=200", "progress=false", "compile_cache=null"]
@@ -98,25 +96,17 @@ def test_bad_input_fails_at_once_with_one_line(tmp_path, args, message):
     assert "Traceback" not in out.stderr
 
 
-def test_ctrl_c_checkpoints_the_last_chunk_and_resume_finishes(tmp_path):
+@pytest.mark.parametrize("signum", ["SIGINT", "SIGTERM"])  # a terminal's Ctrl-C; kill, a scheduler
+def test_a_stop_signal_checkpoints_the_last_chunk_and_resume_finishes(tmp_path, signum):
     import signal
-    import time
 
     run_dir = tmp_path / "run"
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "rcjax.train", *TINY, "total_steps=1000000",
-         "checkpoint_every=100000", f"run_dir={run_dir}"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    metrics = run_dir / "metrics.csv"
-    deadline = time.time() + 300
-    while time.time() < deadline and not (metrics.exists() and len(read_csv(metrics)) >= 4):
-        time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err  # stopped early: the shell's code for SIGINT
+    code, err, _ = stop_midway(*TINY, "total_steps=1000000", "checkpoint_every=100000",
+                               run_dir=run_dir, signum=getattr(signal, signum), after_rows=4)
+    assert code == 130, err  # stopped early: the shell's code for SIGINT
     assert f"resume={run_dir}" in err
     assert "never left phase 0" not in err  # said of finished runs only
+    metrics = run_dir / "metrics.csv"
     chunks = len(read_csv(metrics))
     assert sorted(int(p) for p in os.listdir(run_dir / "checkpoints")) == [chunks]
     out = cli(f"resume={run_dir}", f"total_steps={(chunks + 2) * 100}")

@@ -21,6 +21,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 import chex
 import jax
@@ -30,11 +31,11 @@ import numpy as np
 import pytest
 
 pytest.importorskip("dm_control")
-from cli_run import cli  # noqa: E402
+from cli_run import cli, stop_midway  # noqa: E402
 from dm_control import suite  # noqa: E402
 
 import envs  # noqa: E402
-from envs.dmc.native import STATE_SPEC, from_words, reset_seed  # noqa: E402
+from envs.dmc.native import STATE_SPEC, HostSim, from_words, reset_seed  # noqa: E402
 from envs.host import HostEnvError  # noqa: E402
 
 TASKS = [n for n in envs.names() if envs.family(n) == "dmc"]
@@ -230,6 +231,39 @@ def test_a_dead_worker_is_one_clear_error():
     with pytest.raises(HostEnvError, match=r"physics=mujoco worker 1 \(cheetah-run, pid \d+\) "
                                            r"died \(exit code -9\)"):
         sim._call(sim._procs, [("step", (0, 0))] * 2)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_workers_outlive_a_stop_signal(signum):
+    # A terminal's Ctrl-C and a scheduler's SIGTERM reach the whole process
+    # group; the trainer's first one means "finish the chunk and checkpoint".
+    env = envs.make("cheetah-run", physics="mujoco", workers=2)
+    # Its own workers: the cached ones are other tests' (one kills a worker).
+    sim = HostSim(env.domain, env.task, env.fields, env.port.task_param_shapes,
+                  env.port.task_param_sources, 2)
+    try:
+        sim._start(2)
+        for w in sim._procs:
+            os.kill(w.proc.pid, signum)
+        time.sleep(0.5)
+        sim._call(sim._procs, [("step", (0, 0))] * 2)  # a dead worker raises HostEnvError
+        assert all(w.proc.poll() is None for w in sim._procs)
+    finally:
+        sim.close()
+
+
+def test_a_run_with_workers_stopped_by_ctrl_c_checkpoints_and_resumes(tmp_path):
+    run_dir = tmp_path / "run"
+    code, err, ps = stop_midway(*TINY, "physics_workers=2", "total_steps=100000",
+                                "checkpoint_every=1000", run_dir=run_dir,
+                                signum=signal.SIGINT, after_rows=2 * 3)
+    assert "native_host.py" in ps  # the workers were running when Ctrl-C came
+    assert code == 130, err
+    chunks = len(read_csv(run_dir / "metrics.csv")) // 2
+    assert sorted(int(p) for p in os.listdir(run_dir / "checkpoints")) == [chunks]
+    out = cli(f"resume={run_dir}", f"total_steps={(chunks + 1) * 100}", "physics_workers=1")
+    assert out.returncode == 0, out.stderr
+    assert len(read_csv(run_dir / "metrics.csv")) == 2 * (chunks + 1)
 
 
 _HOLDS_A_BUFFER = """

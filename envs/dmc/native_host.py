@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import os
+import signal
 from types import SimpleNamespace
 
 import mujoco
@@ -136,6 +137,11 @@ def reset_rows(env, sources: dict, v: SimpleNamespace, lo: int, hi: int) -> None
 
 def serve(conn, domain: str, task: str, spec: dict) -> None:
     """A worker's loop (see the module docstring)."""
+    # Ctrl-C and a scheduler's SIGTERM reach the whole process group; the
+    # trainer's first one means "finish the chunk and checkpoint", which needs
+    # its workers. The trainer closes them; without it, the socket's EOF does.
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
     env = load(domain, task)
     model = stepping_model(env)
     data = mujoco.MjData(model)
@@ -145,7 +151,10 @@ def serve(conn, domain: str, task: str, spec: dict) -> None:
     conn.send(("ok", int(mujoco.mj_stateSize(model, STATE_SPEC))))
     views, mapped = None, None
     while True:
-        cmd, arg = conn.recv()
+        try:
+            cmd, arg = conn.recv()
+        except (EOFError, OSError):  # the trainer is gone
+            break
         if cmd == "close":
             break
         try:

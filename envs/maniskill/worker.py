@@ -119,9 +119,11 @@ def serve(conn, task: str, kwargs: dict) -> None:
     """The worker's loop: make the env, report its sizes, answer commands."""
     import signal
 
-    # Ctrl-C goes to the whole process group; the trainer's first Ctrl-C means
-    # "finish the chunk and checkpoint", which needs the workers alive.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Ctrl-C and a scheduler's SIGTERM reach the whole process group; the
+    # trainer's first one means "finish the chunk and checkpoint", which needs
+    # the workers alive. The trainer closes them; without it, the socket's EOF does.
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
     try:
         import torch
 
