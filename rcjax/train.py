@@ -45,7 +45,9 @@ COMPILE_CACHE_BYTES = 4 * 2**30  # compile_cache's size, least recently used evi
 
 class _Interrupt:
     """First Ctrl-C or SIGTERM (``kill``, a batch scheduler's stop): finish the
-    chunk, checkpoint, stop. A second: stop now."""
+    chunk, checkpoint, stop. A second Ctrl-C: stop now. A second SIGTERM changes
+    nothing: a scheduler escalates with SIGKILL, and a sweep that forwards its
+    own SIGTERM may repeat one the program already had."""
 
     SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
 
@@ -58,10 +60,13 @@ class _Interrupt:
 
     def _handle(self, signum, frame):
         if self.requested:
-            raise KeyboardInterrupt
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            return
         self.requested = True
         name = self.SIGNALS[signum]
-        print(f"\nrcjax: {name}: stopping after this chunk ({name} again to abort)",
+        again = "again " if signum == signal.SIGINT else ""
+        print(f"\nrcjax: {name}: stopping after this chunk (Ctrl-C {again}to abort)",
               file=sys.stderr)
 
     def __exit__(self, *exc):

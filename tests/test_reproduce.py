@@ -370,27 +370,47 @@ def test_a_program_that_stopped_before_its_first_checkpoint_starts_afresh(tmp_pa
     assert reproduce.commands(exp, root, ["total_steps=300"])[0][1] is None
 
 
+def _fake_programs(monkeypatch, wait):
+    """reproduce's programs replaced by stand-ins whose ``wait()`` returns
+    ``wait(process)``; returns the stand-ins, in the order they started."""
+    started = []
+
+    class Process:
+        def __init__(self, cmd, **kwargs):
+            self.cmd, self.signals = cmd, []
+            started.append(self)
+
+        def wait(self):
+            return wait(self)
+
+        def poll(self):
+            return None
+
+        def send_signal(self, signum):
+            self.signals.append(signum)
+
+    monkeypatch.setattr(reproduce.subprocess, "Popen", Process)
+    monkeypatch.setattr(reproduce, "device_name", lambda: "cpu")  # its own child, not a program
+    return started
+
+
 def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path, monkeypatch,
                                                                       capsys):
     import signal
     import threading
     import time
-    from types import SimpleNamespace
 
     exp = reproduce.Experiment(name="stop", title="Stop", envs=("probe-action",),
                                jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)},
                                common=TINY)
-    started = []
 
-    def ctrl_c(cmd, **kw):  # the terminal's Ctrl-C reaches reproduce and the program
-        started.append(cmd)
+    def ctrl_c(process):  # the terminal's Ctrl-C reaches reproduce and the program
         time.sleep(0.2)
         signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
         time.sleep(0.5)
-        return SimpleNamespace(returncode=reproduce.STOPPED)
+        return reproduce.STOPPED
 
-    monkeypatch.setattr(reproduce.subprocess, "run", ctrl_c)
-    monkeypatch.setattr(reproduce, "device_name", lambda: "cpu")  # its own child, not a program
+    started = _fake_programs(monkeypatch, ctrl_c)
     # Python's own Ctrl-C handler, whatever an earlier test in this process left.
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
@@ -399,6 +419,7 @@ def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path,
         signal.signal(signal.SIGINT, previous)
     out, err = capsys.readouterr()
     assert len(started) == 1  # B, still waiting, is not started
+    assert started[0].signals == []  # the program had the Ctrl-C itself: none is sent on
     assert f"stopped: {exp.run_dir(str(tmp_path), 'probe-action', 'A')} (checkpointed" in out
     assert err.strip().endswith("reproduce: stopped; run the same command again to resume")
 
@@ -407,25 +428,63 @@ def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path,
 def test_a_program_stopped_alone_stops_the_sweep(tmp_path, monkeypatch, capsys, jobs):
     # SIGTERM to one program (no Ctrl-C here): it checkpoints and exits 130, and
     # the programs still waiting are not started.
-    from types import SimpleNamespace
-
     exp = reproduce.Experiment(name="stop", title="Stop", envs=("probe-action",),
                                jobs={k: (f"w_target={w}",) for k, w in
                                      zip("ABCD", (0.125, 0.25, 0.5, 0.75))},
                                common=TINY)
-    started = []
-
-    def stopped(cmd, **kw):
-        started.append(cmd)
-        return SimpleNamespace(returncode=reproduce.STOPPED)
-
-    monkeypatch.setattr(reproduce.subprocess, "run", stopped)
-    monkeypatch.setattr(reproduce, "device_name", lambda: "cpu")
+    started = _fake_programs(monkeypatch, lambda process: reproduce.STOPPED)
     assert reproduce.run(exp, str(tmp_path), ["total_steps=300"], jobs=jobs) == 4
     assert 1 <= len(started) <= jobs  # only those already running when the first stopped
     out, err = capsys.readouterr()
     assert out.count("stopped: ") == len(started)
     assert err.strip().endswith("reproduce: stopped; run the same command again to resume")
+
+
+_SWEEP = """
+import sys
+from experiments.paper import reproduce
+exp = reproduce.Experiment(name="term", title="Term", envs=("probe-action",),
+                           jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)},
+                           common=%r)
+sys.exit(reproduce.run(exp, %r, ["total_steps=1000000", "checkpoint_every=100000"]))
+"""
+
+
+def test_a_sigterm_to_the_sweep_alone_stops_its_program_with_a_checkpoint(tmp_path):
+    # ``kill <pid>`` of the sweep: the signal reaches it alone, not its programs,
+    # which would otherwise train on with nobody waiting for them.
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from cli_run import group_commands
+
+    root = str(tmp_path)
+    exp = reproduce.Experiment(name="term", title="Term", envs=("probe-action",),
+                               jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)},
+                               common=TINY)  # as _SWEEP's
+    a, b = (exp.run_dir(root, "probe-action", j) for j in "AB")
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sweep = subprocess.Popen([sys.executable, "-c", _SWEEP % (TINY, root)], cwd=repo,
+                             env=dict(os.environ, JAX_PLATFORMS="cpu"), text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             start_new_session=True)
+    metrics = os.path.join(a, "metrics.csv")
+    deadline = time.time() + 300
+    while time.time() < deadline and sweep.poll() is None and not (
+            os.path.exists(metrics) and len(open(metrics).readlines()) > 3):
+        time.sleep(0.5)
+    assert "rcjax.train" in group_commands(sweep.pid)  # A is training
+    sweep.send_signal(signal.SIGTERM)  # the sweep alone
+    out, err = sweep.communicate(timeout=300)
+    assert sweep.returncode == 2, err  # two programs unfinished
+    assert f"stopped: {a} (checkpointed" in out
+    assert err.strip().endswith(reproduce.STOPPED_LINE)
+    assert "rcjax.train" not in group_commands(sweep.pid)  # nothing left training
+    assert not os.path.exists(b)  # B, still waiting, never started
+    assert os.listdir(os.path.join(a, "checkpoints"))
+    assert reproduce.commands(exp, root)[0][1][0] == f"resume={a}"
 
 
 def test_programs_side_by_side_share_the_card_s_memory():

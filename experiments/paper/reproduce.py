@@ -28,6 +28,7 @@ import dataclasses
 import glob
 import os
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -251,7 +252,8 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
     line every ``progress_every`` seconds gives each running program's
     steps), after printing the estimated wall time; returns how many did not
     finish (failed, or stopped by Ctrl-C). Once a program stops (Ctrl-C or
-    SIGTERM: it checkpoints and exits 130), none still waiting starts."""
+    SIGTERM: it checkpoints and exits 130), none still waiting starts; a
+    SIGTERM to this process is sent on to the programs running (``Flight``)."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
     kept = [a for a in extra if not _resumable(a)]
@@ -283,26 +285,27 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
     env = dict(os.environ, **memory_share(jobs, os.environ))
 
     status = dict.fromkeys((run_dir for run_dir, _ in cmds), "queued")
-    # A program stopped by Ctrl-C (or SIGTERM) means the sweep stops: none still
-    # waiting starts, even where its thread takes it up before this process's own
-    # KeyboardInterrupt cancels the queue.
-    stopped = threading.Event()
+    flight = Flight()
 
     def one(run_dir: str, cmd: list[str]) -> int:
         """Runs one program; its exit code (130: stopped by Ctrl-C, checkpointed)."""
-        if stopped.is_set():
+        if flight.stopped:  # checked again, under the lock, as it starts
+            status[run_dir] = "ended"
+            return STOPPED
+        if jobs == 1:
+            proc = flight.start(cmd, env=env)
+        else:
+            os.makedirs(run_dir, exist_ok=True)
+            with open(os.path.join(run_dir, "output.log"), "a") as log:
+                proc = flight.start(cmd, env=env, stdout=log, stderr=log)
+        if proc is None:  # the sweep stopped before this one's turn
             status[run_dir] = "ended"
             return STOPPED
         status[run_dir] = "running"
         print(" ".join(cmd[1:]), flush=True)
-        if jobs == 1:
-            code = subprocess.run(cmd, env=env).returncode
-        else:
-            os.makedirs(run_dir, exist_ok=True)
-            with open(os.path.join(run_dir, "output.log"), "a") as log:
-                code = subprocess.run(cmd, env=env, stdout=log, stderr=log).returncode
+        code = flight.wait(proc)
         if code == STOPPED:
-            stopped.set()
+            flight.stop()
             print(f"stopped: {run_dir} (checkpointed; run again to resume it)", flush=True)
         elif code != 0:
             print(f"failed: {run_dir}", file=sys.stderr, flush=True)
@@ -323,22 +326,71 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
                                     time.monotonic() - start), flush=True)
 
         threading.Thread(target=report, daemon=True).start()
+
+    def on_sigterm(signum, frame):
+        print("reproduce: SIGTERM: the running programs stop after their chunk",
+              file=sys.stderr, flush=True)
+        flight.stop(signal.SIGTERM)
+
+    # Signal handlers can be set from the main thread only (a test may call run elsewhere).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
     try:
         for item in cmds:
             futures.append(pool.submit(one, *item))
         codes = [f.result() for f in futures]
     except KeyboardInterrupt:
-        # Ctrl-C reached the programs too: each checkpoints its chunk and
-        # stops. Wait for them; start none of those still waiting.
+        # Ctrl-C reached the programs too (they share this process group): each
+        # checkpoints its chunk and stops. Wait for them; start no other.
+        flight.stop()
         pool.shutdown(wait=True, cancel_futures=True)
         print(STOPPED_LINE, file=sys.stderr)
         return len(cmds) - sum(1 for f in futures if not f.cancelled() and f.result() == 0)
     finally:
         stop.set()
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     pool.shutdown()
-    if stopped.is_set():  # a program stopped, and this process saw no Ctrl-C of its own
+    if flight.stopped:  # a program stopped, and this process saw no Ctrl-C of its own
         print(STOPPED_LINE, file=sys.stderr)
     return sum(code != 0 for code in codes)
+
+
+class Flight:
+    """The programs a sweep has in flight. Once it stops (a program stopped,
+    Ctrl-C, or SIGTERM to the sweep), none starts, even where a pool thread
+    takes one up before the queue is cancelled; ``stop(signum)`` also sends
+    ``signum`` to those running, so that a SIGTERM to the sweep alone (``kill``)
+    stops its programs rather than orphaning them. A program may have had that
+    SIGTERM already (a scheduler's reaches every process): a second one changes
+    nothing (``rcjax.train._Interrupt``)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._running: set[subprocess.Popen] = set()
+        self.stopped = False
+
+    def start(self, cmd: list[str], **kwargs) -> subprocess.Popen | None:
+        """``cmd`` started (``subprocess.Popen``'s keywords), or None once stopped."""
+        with self._lock:
+            if self.stopped:
+                return None
+            proc = subprocess.Popen(cmd, **kwargs)
+            self._running.add(proc)
+            return proc
+
+    def wait(self, proc: subprocess.Popen) -> int:
+        code = proc.wait()
+        with self._lock:
+            self._running.discard(proc)
+        return code
+
+    def stop(self, signum: int | None = None) -> None:
+        with self._lock:
+            self.stopped = True
+            for proc in self._running if signum is not None else ():
+                if proc.poll() is None:
+                    proc.send_signal(signum)
 
 
 STOPPED_LINE = "reproduce: stopped; run the same command again to resume"
