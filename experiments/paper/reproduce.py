@@ -51,6 +51,7 @@ PAPER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
 # The average reward at a fixed weight, from the logged terms:
 # r_w = (1 - w) r_base + w r_aux (the paper's eq. reward_cr; fig. ms_weights uses w = 0.5).
 PROGRESS_EVERY = 300.0  # s between the progress lines of a run with --jobs > 1
+STOPPED_LINE = "reproduce: stopped; run the same command again to resume"
 _FIXED_W = re.compile(r"^r_w=([0-9.]+)$")
 
 
@@ -391,9 +392,6 @@ class Flight:
             for proc in self._running if signum is not None else ():
                 if proc.poll() is None:
                     proc.send_signal(signum)
-
-
-STOPPED_LINE = "reproduce: stopped; run the same command again to resume"
 
 
 def _steps(n: int) -> str:
