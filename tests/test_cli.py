@@ -114,22 +114,24 @@ def test_a_stop_signal_checkpoints_the_last_chunk_and_resume_finishes(tmp_path, 
     assert [int(r["chunk"]) for r in read_csv(metrics)] == list(range(1, chunks + 3))
 
 
-def test_a_second_sigterm_changes_nothing_and_a_second_ctrl_c_aborts(capsys):
-    # A scheduler's SIGTERM reaches every process and a sweep sends its own on:
-    # a program may get two, and must still checkpoint its chunk.
+@pytest.mark.parametrize("first", ["SIGTERM", "SIGINT"])
+def test_a_sigterm_after_a_stop_signal_changes_nothing_and_a_second_ctrl_c_aborts(capsys, first):
+    # A scheduler's SIGTERM or a terminal's Ctrl-C reaches every process, and a
+    # sweep sends a SIGTERM on: a program may get both, and must still
+    # checkpoint its chunk.
     import signal
 
     from rcjax.train import _Interrupt
 
     before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     with _Interrupt() as stop:
-        signal.raise_signal(signal.SIGTERM)
+        signal.raise_signal(getattr(signal, first))
         signal.raise_signal(signal.SIGTERM)
         assert stop.requested
         with pytest.raises(KeyboardInterrupt):
             signal.raise_signal(signal.SIGINT)
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
-    assert capsys.readouterr().err.count("stopping after this chunk (Ctrl-C to abort)") == 1
+    assert capsys.readouterr().err.count("stopping after this chunk (Ctrl-C") == 1
 
 
 def test_hydra_multirun_runs_each_job_in_its_own_directory(tmp_path):

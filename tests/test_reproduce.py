@@ -419,7 +419,9 @@ def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path,
         signal.signal(signal.SIGINT, previous)
     out, err = capsys.readouterr()
     assert len(started) == 1  # B, still waiting, is not started
-    assert started[0].signals == []  # the program had the Ctrl-C itself: none is sent on
+    # The program had the Ctrl-C itself, and a SIGTERM after it changes nothing;
+    # had only the sweep been sent it (kill -INT), the SIGTERM stops the program.
+    assert started[0].signals == [signal.SIGTERM]
     assert f"stopped: {exp.run_dir(str(tmp_path), 'probe-action', 'A')} (checkpointed" in out
     assert err.strip().endswith("reproduce: stopped; run the same command again to resume")
 
@@ -441,8 +443,10 @@ def test_a_program_stopped_alone_stops_the_sweep(tmp_path, monkeypatch, capsys, 
 
 
 _SWEEP = """
+import signal
 import sys
 from experiments.paper import reproduce
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as at a terminal, whatever is inherited
 exp = reproduce.Experiment(name="term", title="Term", envs=("probe-action",),
                            jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)},
                            common=%r)
@@ -450,9 +454,10 @@ sys.exit(reproduce.run(exp, %r, ["total_steps=1000000", "checkpoint_every=100000
 """
 
 
-def test_a_sigterm_to_the_sweep_alone_stops_its_program_with_a_checkpoint(tmp_path):
-    # ``kill <pid>`` of the sweep: the signal reaches it alone, not its programs,
-    # which would otherwise train on with nobody waiting for them.
+@pytest.mark.parametrize("signum", ["SIGTERM", "SIGINT"])  # kill <pid>; kill -INT <pid>
+def test_a_stop_signal_to_the_sweep_alone_stops_its_program_with_a_checkpoint(tmp_path, signum):
+    # The signal reaches the sweep alone, not its programs, which would
+    # otherwise train on with nobody waiting for them.
     import signal
     import subprocess
     import sys
@@ -476,7 +481,7 @@ def test_a_sigterm_to_the_sweep_alone_stops_its_program_with_a_checkpoint(tmp_pa
             os.path.exists(metrics) and len(open(metrics).readlines()) > 3):
         time.sleep(0.5)
     assert "rcjax.train" in group_commands(sweep.pid)  # A is training
-    sweep.send_signal(signal.SIGTERM)  # the sweep alone
+    sweep.send_signal(getattr(signal, signum))  # the sweep alone
     out, err = sweep.communicate(timeout=300)
     assert sweep.returncode == 2, err  # two programs unfinished
     assert f"stopped: {a} (checkpointed" in out

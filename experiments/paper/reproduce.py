@@ -254,7 +254,8 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
     steps), after printing the estimated wall time; returns how many did not
     finish (failed, or stopped by Ctrl-C). Once a program stops (Ctrl-C or
     SIGTERM: it checkpoints and exits 130), none still waiting starts; a
-    SIGTERM to this process is sent on to the programs running (``Flight``)."""
+    Ctrl-C or SIGTERM to this process reaches the programs running as a
+    SIGTERM (``Flight``)."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
     kept = [a for a in extra if not _resumable(a)]
@@ -341,9 +342,12 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
             futures.append(pool.submit(one, *item))
         codes = [f.result() for f in futures]
     except KeyboardInterrupt:
-        # Ctrl-C reached the programs too (they share this process group): each
-        # checkpoints its chunk and stops. Wait for them; start no other.
-        flight.stop()
+        # A terminal's Ctrl-C reached the programs too (they share this process
+        # group), but ``kill -INT`` of this process alone did not: a SIGTERM
+        # stops them in either case, since after a Ctrl-C it changes nothing
+        # (``rcjax.train._Interrupt``) where a second Ctrl-C would abort. Wait
+        # for them to checkpoint their chunk; start no other.
+        flight.stop(signal.SIGTERM)
         pool.shutdown(wait=True, cancel_futures=True)
         print(STOPPED_LINE, file=sys.stderr)
         return len(cmds) - sum(1 for f in futures if not f.cancelled() and f.result() == 0)
@@ -361,10 +365,11 @@ class Flight:
     """The programs a sweep has in flight. Once it stops (a program stopped,
     Ctrl-C, or SIGTERM to the sweep), none starts, even where a pool thread
     takes one up before the queue is cancelled; ``stop(signum)`` also sends
-    ``signum`` to those running, so that a SIGTERM to the sweep alone (``kill``)
-    stops its programs rather than orphaning them. A program may have had that
-    SIGTERM already (a scheduler's reaches every process): a second one changes
-    nothing (``rcjax.train._Interrupt``)."""
+    ``signum`` to those running, so that a signal to the sweep alone (``kill``,
+    ``kill -INT``) stops its programs rather than orphaning them. A program may
+    have had a stop signal already (a terminal's Ctrl-C or a scheduler's SIGTERM
+    reaches every process): a SIGTERM after it changes nothing
+    (``rcjax.train._Interrupt``)."""
 
     def __init__(self):
         self._lock = threading.Lock()
