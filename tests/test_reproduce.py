@@ -2,6 +2,7 @@
 their report (SPEC sections 2 and 7)."""
 
 import csv
+import dataclasses
 import os
 import re
 
@@ -527,6 +528,10 @@ def test_the_estimate_interpolates_the_measured_rates_log_log():
         "no measured rate on card for: cheetah-run (mujoco) x1 "
         "(python -m experiments.bench.bench_agent_steps adds one)"]
     assert reproduce._hours(13.0 * 3600) == "13.0 h"
+    # Every CPU is "cpu" to JAX: its estimate says whose rates it reads.
+    cpu = [dataclasses.replace(r, device="cpu") for r in rates]
+    assert reproduce.estimate_lines(todo, 1, rates=cpu, device="cpu")[2] == \
+        reproduce.CPU_RATES_LINE
 
 
 def test_the_estimate_takes_the_programs_own_algorithm_where_measured():

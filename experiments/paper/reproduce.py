@@ -467,6 +467,10 @@ def _worker_share(physics: str | None, args, jobs: int) -> list[str]:
     return [f"physics_workers={max(1, (os.cpu_count() or 1) // jobs)}"]
 
 
+CPU_RATES_LINE = ("the CPU rates are one 2-core machine's: on other 2-core CPUs these programs "
+                  "ran about 3x as fast (BENCHMARKS.md, \"CPU: SAC against TD3\")")
+
+
 def estimate_lines(todo, jobs: int, rates=None, device: str | None = None,
                    programs=None, sharing=None) -> list[str]:
     """The wall time ``run`` expects, from the benchmarks' rates on this device
@@ -502,6 +506,8 @@ def estimate_lines(todo, jobs: int, rates=None, device: str | None = None,
         lines.append(f"estimated wall time of the {len(seconds)} with a measured rate: "
                      f"{_hours(sum(seconds))} one after another{side_by_side}"
                      " (rates: experiments/bench/results)")
+        if device == "cpu":  # every CPU is "cpu" to JAX, and they differ
+            lines.append(CPU_RATES_LINE)
     if borrowed:
         lines.append(f"no rate of their own algorithm for: {', '.join(sorted(borrowed))}")
     if unknown:
