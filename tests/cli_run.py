@@ -5,15 +5,19 @@ import subprocess
 import sys
 
 
+def cpu_env(**env_vars) -> dict:
+    """This process's environment on the CPU, with ``env_vars`` added."""
+    return dict(os.environ, JAX_PLATFORMS="cpu", **env_vars)
+
+
 def cli(*args, cwd=None, timeout=600, **env_vars):
     """Run the CLI on the CPU; ``env_vars`` are added to the environment.
 
     The subprocess inherits conftest's XLA optimisation level (0): these runs
     test the CLI's plumbing on tiny budgets, where XLA's CPU compile is most
     of the time (a mobile-robot job: 86 s -> 60 s)."""
-    env = dict(os.environ, JAX_PLATFORMS="cpu", **env_vars)
     return subprocess.run([sys.executable, "-m", "rcjax.train", *args], capture_output=True,
-                          text=True, env=env, cwd=cwd, timeout=timeout)
+                          text=True, env=cpu_env(**env_vars), cwd=cwd, timeout=timeout)
 
 
 def group_commands(pgid: int) -> str:
@@ -42,10 +46,9 @@ def stop_midway(*args, run_dir, signum, after_rows: int, timeout=300):
     import signal
     import time
 
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
     proc = subprocess.Popen([sys.executable, "-m", "rcjax.train", *args, f"run_dir={run_dir}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env=env, start_new_session=True)
+                            env=cpu_env(), start_new_session=True)
     metrics = os.path.join(run_dir, "metrics.csv")
     deadline = time.time() + timeout
 

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cli_run import cli
+from cli_run import cli, cpu_env
 
 from rcjax.checkpoint import Checkpointer, CheckpointError, RunDirLock
 
@@ -118,7 +118,7 @@ def test_a_run_killed_while_writing_a_checkpoint_resumes_exactly(tmp_path):
     cut = tmp_path / "cut"
     proc = subprocess.Popen(
         [sys.executable, "-m", "rcjax.train", *big, "total_steps=100000", f"run_dir={cut}"],
-        env=dict(os.environ, JAX_PLATFORMS="cpu"), stdout=subprocess.DEVNULL,
+        env=cpu_env(), stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL)
     deadline, killed_in = time.time() + 300, None
     while time.time() < deadline and proc.poll() is None:

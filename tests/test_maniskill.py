@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cli_run import cli
+from cli_run import cli, cpu_env
 
 import envs
 from envs.maniskill import bridge, worker
@@ -248,10 +248,9 @@ def test_cli_dead_worker_is_one_line_and_the_checkpoint_resumes(tmp_path):
     tiny = ["env=PickCubeMO-v1", "hidden=[16]", "batch_size=16", "buffer_capacity=2000",
             "chunk_steps=100", "prefill_steps=100", "progress=false", "tensorboard=false",
             "checkpoint_every=1", "compile_cache=null"]
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
     proc = subprocess.Popen([sys.executable, "-m", "rcjax.train", *tiny, "total_steps=3000",
                              f"run_dir={run_dir}"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+                            stderr=subprocess.PIPE, text=True, env=cpu_env())
     try:
         deadline = time.time() + 600
         while not (run_dir / "metrics.csv").exists() and time.time() < deadline:

@@ -9,6 +9,7 @@ import re
 import numpy as np
 import pytest
 import yaml
+from cli_run import cpu_env
 from scipy.signal import savgol_filter
 
 import envs
@@ -113,7 +114,7 @@ def test_run_names_the_device_without_holding_it():
     code = ("from experiments.paper import reproduce; from jax._src import xla_bridge; "
             "print(reproduce.device_name(), xla_bridge.backends_are_initialized())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, env=dict(os.environ, JAX_PLATFORMS="cpu"))
+                         check=True, env=cpu_env())
     assert out.stdout.split() == ["cpu", "False"]
 
 
@@ -473,7 +474,7 @@ def test_a_stop_signal_to_the_sweep_alone_stops_its_program_with_a_checkpoint(tm
     a, b = (exp.run_dir(root, "probe-action", j) for j in "AB")
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     sweep = subprocess.Popen([sys.executable, "-c", _SWEEP % (TINY, root)], cwd=repo,
-                             env=dict(os.environ, JAX_PLATFORMS="cpu"), text=True,
+                             env=cpu_env(), text=True,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              start_new_session=True)
     metrics = os.path.join(a, "metrics.csv")
