@@ -36,30 +36,35 @@ def group_commands(pgid: int) -> str:
     return "\n".join(lines)
 
 
+def wait_for_rows(proc: subprocess.Popen, metrics: str, rows: int, timeout: float) -> None:
+    """Until ``metrics`` (a metrics.csv) has ``rows`` rows, ``proc`` has ended,
+    or ``timeout`` seconds have passed."""
+    import csv
+    import time
+
+    def count() -> int:
+        if not os.path.exists(metrics):
+            return 0
+        with open(metrics) as f:
+            return len(list(csv.DictReader(f)))
+
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None and count() < rows:
+        time.sleep(0.5)
+
+
 def stop_midway(*args, run_dir, signum, after_rows: int, timeout=300):
     """Start the CLI in a process group of its own, send ``signum`` to the whole
     group (as a terminal's Ctrl-C or a batch scheduler's stop does, reaching
     any worker processes too) once ``metrics.csv`` has ``after_rows`` rows, and
     wait for it; returns ``(returncode, stderr, commands)``, ``commands`` being
     the group's command lines just before the signal."""
-    import csv
     import signal
-    import time
 
     proc = subprocess.Popen([sys.executable, "-m", "rcjax.train", *args, f"run_dir={run_dir}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env=cpu_env(), start_new_session=True)
-    metrics = os.path.join(run_dir, "metrics.csv")
-    deadline = time.time() + timeout
-
-    def rows() -> int:
-        if not os.path.exists(metrics):
-            return 0
-        with open(metrics) as f:
-            return len(list(csv.DictReader(f)))
-
-    while time.time() < deadline and proc.poll() is None and rows() < after_rows:
-        time.sleep(0.5)
+    wait_for_rows(proc, os.path.join(run_dir, "metrics.csv"), after_rows, timeout)
     commands = group_commands(proc.pid)
     try:
         os.killpg(proc.pid, signum)

@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 import yaml
-from cli_run import cpu_env
+from cli_run import cpu_env, group_commands, wait_for_rows
 from scipy.signal import savgol_filter
 
 import envs
@@ -463,9 +463,6 @@ def test_a_stop_signal_to_the_sweep_alone_stops_its_program_with_a_checkpoint(tm
     import signal
     import subprocess
     import sys
-    import time
-
-    from cli_run import group_commands
 
     root = str(tmp_path)
     exp = reproduce.Experiment(name="term", title="Term", envs=("probe-action",),
@@ -477,11 +474,7 @@ def test_a_stop_signal_to_the_sweep_alone_stops_its_program_with_a_checkpoint(tm
                              env=cpu_env(), text=True,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              start_new_session=True)
-    metrics = os.path.join(a, "metrics.csv")
-    deadline = time.time() + 300
-    while time.time() < deadline and sweep.poll() is None and not (
-            os.path.exists(metrics) and len(open(metrics).readlines()) > 3):
-        time.sleep(0.5)
+    wait_for_rows(sweep, os.path.join(a, "metrics.csv"), 3, timeout=300)
     assert "rcjax.train" in group_commands(sweep.pid)  # A is training
     sweep.send_signal(getattr(signal, signum))  # the sweep alone
     out, err = sweep.communicate(timeout=300)

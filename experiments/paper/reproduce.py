@@ -394,7 +394,9 @@ class Flight:
     def stop(self, signum: int | None = None) -> None:
         with self._lock:
             self.stopped = True
-            for proc in self._running if signum is not None else ():
+            if signum is None:
+                return
+            for proc in self._running:
                 if proc.poll() is None:
                     proc.send_signal(signum)
 
