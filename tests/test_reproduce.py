@@ -428,6 +428,34 @@ def test_a_program_stopped_by_ctrl_c_is_named_and_counts_as_unfinished(tmp_path,
     assert err.strip().endswith("reproduce: stopped; run the same command again to resume")
 
 
+def test_a_program_stopped_while_starting_is_named_stopped_not_failed(tmp_path, monkeypatch,
+                                                                     capsys):
+    # ``kill <sweep pid>`` while the program still imports JAX, before its own
+    # handler is set: the forwarded SIGTERM ends it (-15) with nothing to lose.
+    import signal
+    import threading
+    import time
+
+    exp = reproduce.Experiment(name="stop", title="Stop", envs=("probe-action",),
+                               jobs={"A": ("w_target=0.25",), "B": ("w_target=0.5",)},
+                               common=TINY)
+
+    def killed_while_starting(process):
+        signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)  # to the sweep
+        deadline = time.monotonic() + 10
+        while not process.signals and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return -process.signals[0]
+
+    started = _fake_programs(monkeypatch, killed_while_starting)
+    assert reproduce.run(exp, str(tmp_path), ["total_steps=300"]) == 2
+    out, err = capsys.readouterr()
+    assert len(started) == 1 and started[0].signals == [signal.SIGTERM]
+    assert f"stopped: {exp.run_dir(str(tmp_path), 'probe-action', 'A')} while starting" in out
+    assert "failed:" not in err
+    assert err.strip().endswith(reproduce.STOPPED_LINE)
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_a_program_stopped_alone_stops_the_sweep(tmp_path, monkeypatch, capsys, jobs):
     # SIGTERM to one program (no Ctrl-C here): it checkpoints and exits 130, and

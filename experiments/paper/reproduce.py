@@ -309,6 +309,11 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         if code == STOPPED:
             flight.stop()
             print(f"stopped: {run_dir} (checkpointed; run again to resume it)", flush=True)
+        elif flight.stopped and code in (-signal.SIGTERM, -signal.SIGINT):
+            # The stop came while it started up, before its first chunk: no
+            # work is lost, and nothing failed.
+            print(f"stopped: {run_dir} while starting (nothing to resume; run again to "
+                  "start it)", flush=True)
         elif code != 0:
             print(f"failed: {run_dir}", file=sys.stderr, flush=True)
         elif jobs > 1:
