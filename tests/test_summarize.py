@@ -1,6 +1,8 @@
 """experiments.paper.summarize: per-window means of a run's metrics.csv, read as
 rcjax's own logger writes it."""
 
+import gzip
+import shutil
 import sys
 
 import numpy as np
@@ -31,6 +33,14 @@ def test_windows_are_the_means_of_whole_windows_of_env_steps(tmp_path):
     assert (last["seed"], last["step"], last["phase"]) == ("3", "125000", "1")
     np.testing.assert_allclose(summarize.windows(_log(tmp_path), 50_000, "r_aux")[1][1],
                                [-1.5, -3.5, -5.0])
+
+
+def test_a_gzipped_metrics_file_reads_as_the_plain_one(tmp_path):
+    plain = _log(tmp_path)
+    with open(plain, "rb") as src, gzip.open(tmp_path / "metrics.csv.gz", "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    assert summarize.windows(str(tmp_path / "metrics.csv.gz"), 50_000) == \
+        summarize.windows(plain, 50_000)
 
 
 def test_cli_prints_one_line_per_run(tmp_path, monkeypatch, capsys):

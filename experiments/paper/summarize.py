@@ -1,5 +1,5 @@
 """Print the mean r_base (or another column) per run over consecutive windows
-of a run's metrics.csv.
+of a run's metrics.csv (or the metrics.csv.gz of a results folder).
 
     python -m experiments.paper.summarize runs/pendulum-swingup/xxx/metrics.csv --window 50000
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 from collections import defaultdict
 
 
@@ -20,7 +21,8 @@ def windows(path: str, window: int, key: str = "r_base") -> dict:
     if window < 1:
         raise ValueError(f"window={window}: must be at least 1 env step")
     per_run = defaultdict(list)
-    with open(path, newline="") as f:
+    opener = gzip.open if path.endswith(".gz") else open
+    with opener(path, "rt", newline="") as f:
         reader = csv.DictReader(f)
         columns = [c for c in reader.fieldnames or [] if c not in ("chunk", "step", "run")]
         if key not in columns:
