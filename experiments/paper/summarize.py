@@ -16,13 +16,17 @@ import gzip
 from collections import defaultdict
 
 
+def open_metrics(path: str):
+    """A metrics.csv, or the metrics.csv.gz of a results folder, opened as text."""
+    return (gzip.open if path.endswith(".gz") else open)(path, "rt", newline="")
+
+
 def windows(path: str, window: int, key: str = "r_base") -> dict:
     """run -> (row of the last chunk, [mean of `key` per window])."""
     if window < 1:
         raise ValueError(f"window={window}: must be at least 1 env step")
     per_run = defaultdict(list)
-    opener = gzip.open if path.endswith(".gz") else open
-    with opener(path, "rt", newline="") as f:
+    with open_metrics(path) as f:
         reader = csv.DictReader(f)
         columns = [c for c in reader.fieldnames or [] if c not in ("chunk", "step", "run")]
         if key not in columns:

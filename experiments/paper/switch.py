@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import gzip
 import os
 from dataclasses import dataclass
 from functools import partial
@@ -26,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from experiments.paper.summarize import open_metrics
 from rcjax import curriculum
 
 # CurriculumParams leaves the convergence switch reads, as config.yaml names them.
@@ -69,10 +69,10 @@ class Replay:
 def _read(where: str) -> tuple[dict, list[dict]]:
     with open(os.path.join(where, "config.yaml")) as f:
         settings = yaml.safe_load(f)
-    for name, opener in (("metrics.csv", open), ("metrics.csv.gz", gzip.open)):
+    for name in ("metrics.csv", "metrics.csv.gz"):
         path = os.path.join(where, name)
         if os.path.exists(path):
-            with opener(path, "rt", newline="") as f:
+            with open_metrics(path) as f:
                 return settings, list(csv.DictReader(f))
     raise FileNotFoundError(f"{where} holds neither metrics.csv nor metrics.csv.gz")
 
