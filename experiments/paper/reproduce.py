@@ -475,7 +475,7 @@ def _worker_share(physics: str | None, args, jobs: int) -> list[str]:
 
 
 CPU_RATES_LINE = ("the CPU rates are one 2-core machine's: on other 2-core CPUs these programs "
-                  "ran about 3x as fast (BENCHMARKS.md, \"CPU: SAC against TD3\")")
+                  "ran 3-6x as fast (BENCHMARKS.md, \"CPU: SAC against TD3\")")
 
 
 def estimate_lines(todo, jobs: int, rates=None, device: str | None = None,
