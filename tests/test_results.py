@@ -4,7 +4,6 @@ writes from the folder's own metrics, the tables of its README are those
 metrics, and each row of the project README's results table is in a report."""
 
 import dataclasses
-import gzip
 import os
 import re
 import shutil
@@ -13,6 +12,7 @@ import pytest
 import yaml
 
 from experiments.paper import reproduce
+from experiments.paper.summarize import open_metrics
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, "experiments", "paper", "results")
@@ -51,8 +51,7 @@ def _staged(folder: str, root) -> reproduce.Experiment:
     for _, env, program, metrics in programs:
         dst = root / name / env / program
         dst.mkdir(parents=True)
-        with (gzip.open if metrics.endswith(".gz") else open)(metrics, "rb") as src, \
-                open(dst / "metrics.csv", "wb") as out:
+        with open_metrics(metrics) as src, open(dst / "metrics.csv", "w", newline="") as out:
             shutil.copyfileobj(src, out)
     dirs = {program for _, _, program, _ in programs}
     labels = [p.label for p in exp.programs()
