@@ -552,8 +552,32 @@ def test_the_estimate_interpolates_the_measured_rates_log_log():
     assert reproduce._hours(13.0 * 3600) == "13.0 h"
     # Every CPU is "cpu" to JAX: its estimate says whose rates it reads.
     cpu = [dataclasses.replace(r, device="cpu") for r in rates]
-    assert reproduce.estimate_lines(todo, 1, rates=cpu, device="cpu")[2] == \
-        reproduce.CPU_RATES_LINE
+    assert reproduce.estimate_lines(todo, 1, rates=cpu, device="cpu", others=[])[2] == \
+        "the CPU rates are one machine's; other CPUs differ"
+
+
+def test_a_cpu_estimate_says_how_far_other_cpus_records_lie_from_its_own():
+    """Only records of the same env, physics, algorithm and N pair up; two of
+    one N average first."""
+    rates = [estimate.Rate("cpu", "walker-run", "mujoco", 2, 100.0, 1.0),
+             estimate.Rate("cpu", "walker-run", "mujoco", 2, 300.0, 1.0),
+             estimate.Rate("cpu", "cheetah-run", "mujoco", 2, 100.0, 1.0, "td3")]
+    others = [estimate.Rate("cpu", "walker-run", "mujoco", 2, 500.0, 1.0),      # 2.5x
+              estimate.Rate("cpu", "cheetah-run", "mujoco", 2, 350.0, 1.0, "td3"),  # 3.5x
+              estimate.Rate("cpu", "cheetah-run", "mujoco", 2, 1e4, 1.0),  # no SAC of its own
+              estimate.Rate("cpu", "walker-run", "mujoco", 1, 1e4, 1.0),   # another N
+              estimate.Rate("cpu", "walker-run", "fast", 2, 1e4, 1.0),     # another physics
+              estimate.Rate("card", "walker-run", "mujoco", 2, 1e4, 1.0)]  # another device
+    assert estimate.spread(rates, others, "cpu") == (2.5, 3.5, 2)
+    assert estimate.spread(rates, others[2:], "cpu") is None
+    assert reproduce.cpu_rates_line(rates, others) == (
+        "the CPU rates are one machine's: on other CPUs the same benchmark measured "
+        "2.5-3.5x them (2 records, experiments/bench/other_machines)")
+    assert reproduce.cpu_rates_line(rates, others[:1]).endswith(
+        "measured 2.5x them (1 record, experiments/bench/other_machines)")
+    # The committed records pair up with the committed rates.
+    assert estimate.spread(estimate.load_rates(),
+                           estimate.load_rates(estimate.OTHER_MACHINES_DIR), "cpu") is not None
 
 
 def test_the_estimate_takes_the_programs_own_algorithm_where_measured():

@@ -28,6 +28,10 @@ from rcjax.config import CHOICES
 
 RESULTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                            "bench", "results")
+# ``bench_agent_steps`` records from other machines of a device name in
+# RESULTS_DIR (every CPU is "cpu" to JAX): apart, so that the estimate reads
+# one machine's rates, and compared with them by :func:`spread`.
+OTHER_MACHINES_DIR = os.path.join(os.path.dirname(RESULTS_DIR), "other_machines")
 
 
 @dataclass(frozen=True)
@@ -177,6 +181,22 @@ def rate(rates: list[Rate], device: str, env: str, physics: str | None,
     t = (math.log(runs) - math.log(lo)) / (math.log(hi) - math.log(lo))
     value = math.exp((1 - t) * math.log(a.agent_steps_per_s) + t * math.log(b.agent_steps_per_s))
     return Rate(device, env, physics, runs, value, max(a.compile_s, b.compile_s), used)
+
+
+def spread(rates: list[Rate], others: list[Rate], device: str) -> tuple[float, float, int] | None:
+    """(lowest, highest, count) of ``other / rate`` over the records of
+    ``others`` on ``device`` whose env, physics, algorithm and N ``rates``
+    measured too: how far another machine of that name was from the one the
+    estimate reads. None where no record pairs up."""
+    ratios = []
+    for o in others:
+        if o.device != device:
+            continue
+        same = [r for r in rates if (r.device, r.env, r.physics, r.runs, r.algo) ==
+                (o.device, o.env, o.physics, o.runs, o.algo)]
+        if same:
+            ratios.append(o.agent_steps_per_s * len(same) / sum(r.agent_steps_per_s for r in same))
+    return (min(ratios), max(ratios), len(ratios)) if ratios else None
 
 
 def program_seconds(r: Rate, runs: int, steps: int) -> float:

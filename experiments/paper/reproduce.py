@@ -474,16 +474,26 @@ def _worker_share(physics: str | None, args, jobs: int) -> list[str]:
     return [f"physics_workers={max(1, (os.cpu_count() or 1) // jobs)}"]
 
 
-CPU_RATES_LINE = ("the CPU rates are one 2-core machine's: on other 2-core CPUs these programs "
-                  "ran 3-6x as fast (BENCHMARKS.md, \"CPU: SAC against TD3\")")
+def cpu_rates_line(rates, others) -> str:
+    """Whose rates a CPU estimate reads, and how far other CPUs' records of
+    the same benchmark lie from them (:func:`estimate.spread`)."""
+    line = "the CPU rates are one machine's"
+    found = estimate.spread(rates, others, "cpu")
+    if found is None:
+        return line + "; other CPUs differ"
+    lo, hi, n = found
+    times = f"{lo:.1f}x" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f}x"
+    return (line + f": on other CPUs the same benchmark measured {times} them "
+            f"({n} record{'s' if n > 1 else ''}, experiments/bench/other_machines)")
 
 
 def estimate_lines(todo, jobs: int, rates=None, device: str | None = None,
-                   programs=None, sharing=None) -> list[str]:
+                   programs=None, sharing=None, others=None) -> list[str]:
     """The wall time ``run`` expects, from the benchmarks' rates on this device
     and, with ``jobs > 1``, how much programs side by side on it were measured
     to slow each other (``experiments/paper/estimate.py``); ``programs``:
-    ``todo``'s :func:`_program` where the caller has them already."""
+    ``todo``'s :func:`_program` where the caller has them already; ``others``:
+    other machines' records (:data:`estimate.OTHER_MACHINES_DIR`)."""
     if programs is None:
         programs = [_program(run_dir, args) for run_dir, args in todo]
     device = device_name() if device is None else device
@@ -514,7 +524,8 @@ def estimate_lines(todo, jobs: int, rates=None, device: str | None = None,
                      f"{_hours(sum(seconds))} one after another{side_by_side}"
                      " (rates: experiments/bench/results)")
         if device == "cpu":  # every CPU is "cpu" to JAX, and they differ
-            lines.append(CPU_RATES_LINE)
+            others = estimate.load_rates(estimate.OTHER_MACHINES_DIR) if others is None else others
+            lines.append(cpu_rates_line(rates, others))
     if borrowed:
         lines.append(f"no rate of their own algorithm for: {', '.join(sorted(borrowed))}")
     if unknown:
