@@ -3,11 +3,13 @@ metrics do not give: each folder's ``report.md`` is what ``reproduce report``
 writes from the folder's own metrics, the tables of its README are those
 metrics, and each row of the project README's results table is in a report."""
 
+import csv
 import dataclasses
 import os
 import re
 import shutil
 
+import numpy as np
 import pytest
 import yaml
 
@@ -177,3 +179,29 @@ def test_folder_readme_numbers_are_its_metrics(folder, tmp_path):
                     f"its metrics give {want}")
                 checked += 1
     assert checked, f"{folder}/README.md has no table of its numbers"
+
+
+def test_the_pullcubetool_tau_probe_table_is_its_metrics():
+    """The probe table of the PullCubeToolMO-v1 README (seed 1 at two tau):
+    each run's peak mean Q and last-50k means are what its metrics give."""
+    path = os.path.join(REPO, "experiments", "diagnostics", "results",
+                        "pullcubetool_rc_sac_tau_cpu.csv.gz")
+    with open_metrics(path) as f:
+        rows = list(csv.DictReader(f))
+    readme = open(os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-1seed",
+                               "README.md")).read()
+    probe = [row for table in _tables(readme) for row in table
+             if list(row.values())[0].startswith("seed 1, tau")]
+    assert len(probe) == 2
+    for row in probe:
+        tau = list(row.values())[0].split("tau ")[1]
+        run = [r for r in rows if r["tau"] == tau]
+        assert len(run) == 200
+        last_50k = {k: f"{np.mean([float(r[k]) for r in run[-50:]]):.3f}"
+                    for k in ("r_base", "r_w_target")}
+        q = [float(r["q_mean"]) for r in run]
+        peak = int(np.nanargmax(q))
+        assert row["peak mean Q (chunk)"] == f"{q[peak]:.1f} ({peak + 1})"
+        assert row["r_base, last 50k"] == last_50k["r_base"]
+        assert row["r_w_target, last 50k"] == last_50k["r_w_target"]
+        assert row["switch"] == f"{int(float(run[-1]['t_switch'])) // 1000}k"
