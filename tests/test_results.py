@@ -205,3 +205,20 @@ def test_the_pullcubetool_tau_probe_table_is_its_metrics():
         assert row["r_base, last 50k"] == last_50k["r_base"]
         assert row["r_w_target, last 50k"] == last_50k["r_w_target"]
         assert row["switch"] == f"{int(float(run[-1]['t_switch'])) // 1000}k"
+
+
+def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
+    """The PickCubeMO-v1 probe's tau 0.99 run, trained beside a tau 0.995
+    run, equals the results folder's RC-SAC run (trained beside SAC) in every
+    logged column of its 100 chunks, as its README says."""
+    with open_metrics(os.path.join(REPO, "experiments", "diagnostics", "results",
+                                   "pickcube_rc_sac_tau_cpu.csv.gz")) as f:
+        probe = [r for r in csv.DictReader(f) if r["tau"] == "0.99"]
+    with open_metrics(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
+                                   "metrics.csv")) as f:
+        committed = [r for r in csv.DictReader(f) if r["curriculum"] == "rc"]
+    assert len(probe) == 100
+    columns = (set(probe[0]) & set(committed[0])) - {"run"}
+    assert {"r_base", "q_mean", "critic_loss", "alpha"} <= columns
+    for a, b in zip(probe, committed):
+        assert {c: a[c] for c in columns} == {c: b[c] for c in columns}
