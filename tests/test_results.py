@@ -18,6 +18,7 @@ from experiments.paper.summarize import open_metrics
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, "experiments", "paper", "results")
+DIAGNOSTICS = os.path.join(REPO, "experiments", "diagnostics", "results")
 FOLDERS = sorted(d for d in os.listdir(RESULTS)
                  if os.path.exists(os.path.join(RESULTS, d, "report.md")))
 
@@ -184,9 +185,7 @@ def test_folder_readme_numbers_are_its_metrics(folder, tmp_path):
 def test_the_pullcubetool_tau_probe_table_is_its_metrics():
     """The probe table of the PullCubeToolMO-v1 README (seed 1 at two tau):
     each run's peak mean Q and last-50k means are what its metrics give."""
-    path = os.path.join(REPO, "experiments", "diagnostics", "results",
-                        "pullcubetool_rc_sac_tau_cpu.csv.gz")
-    with open_metrics(path) as f:
+    with open_metrics(os.path.join(DIAGNOSTICS, "pullcubetool_rc_sac_tau_cpu.csv.gz")) as f:
         rows = list(csv.DictReader(f))
     readme = open(os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-1seed",
                                "README.md")).read()
@@ -211,8 +210,7 @@ def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
     """The PickCubeMO-v1 probe's tau 0.99 run, trained beside a tau 0.995
     run, equals the results folder's RC-SAC run (trained beside SAC) in every
     logged column of its 100 chunks, as its README says."""
-    with open_metrics(os.path.join(REPO, "experiments", "diagnostics", "results",
-                                   "pickcube_rc_sac_tau_cpu.csv.gz")) as f:
+    with open_metrics(os.path.join(DIAGNOSTICS, "pickcube_rc_sac_tau_cpu.csv.gz")) as f:
         probe = [r for r in csv.DictReader(f) if r["tau"] == "0.99"]
     with open_metrics(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
                                    "metrics.csv")) as f:
