@@ -204,6 +204,13 @@ def test_the_pullcubetool_tau_probe_table_is_its_metrics():
         assert row["r_base, last 50k"] == last_50k["r_base"]
         assert row["r_w_target, last 50k"] == last_50k["r_w_target"]
         assert row["switch"] == f"{int(float(run[-1]['t_switch'])) // 1000}k"
+        assert row["largest mean Q after 100k"] == f"{max(q[100:]):.1f}"
+        # Phase 0's largest mean Q above (1 + alpha H) / (1 - gamma), gamma 0.99.
+        a, h = (np.array([float(r[k]) for r in run]) for k in ("alpha", "entropy"))
+        phase0 = np.array([r["phase"] == "0" for r in run])
+        excess = np.where(phase0, np.array(q) - (1 + a * h) / (1 - 0.99), np.nan)
+        i = int(np.nanargmax(excess))
+        assert row["phase-0 excess (chunk)"].startswith(f"{excess[i]:.1f} ({i + 1})")
 
 
 def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
