@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from experiments.paper import reproduce
+import envs
+from experiments.paper import reproduce, soft_bound
 from experiments.paper.summarize import open_metrics
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -182,9 +183,18 @@ def test_folder_readme_numbers_are_its_metrics(folder, tmp_path):
     assert checked, f"{folder}/README.md has no table of its numbers"
 
 
-def test_the_pullcubetool_tau_probe_table_is_its_metrics():
+def _probe(name: str, tmp_path) -> str:
+    """A diagnostics probe's metrics and config, as a program directory."""
+    for src, dst in ((f"{name}.csv.gz", "metrics.csv.gz"), (f"{name}.yaml", "config.yaml")):
+        os.symlink(os.path.join(DIAGNOSTICS, src), tmp_path / dst)
+    return str(tmp_path)
+
+
+def test_the_pullcubetool_tau_probe_table_is_its_metrics(tmp_path):
     """The probe table of the PullCubeToolMO-v1 README (seed 1 at two tau):
     each run's peak mean Q and last-50k means are what its metrics give."""
+    critics = {c.swept["tau"]: c for c in
+               soft_bound.critics(_probe("pullcubetool_rc_sac_tau_cpu", tmp_path))}
     with open_metrics(os.path.join(DIAGNOSTICS, "pullcubetool_rc_sac_tau_cpu.csv.gz")) as f:
         rows = list(csv.DictReader(f))
     readme = open(os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-1seed",
@@ -205,12 +215,66 @@ def test_the_pullcubetool_tau_probe_table_is_its_metrics():
         assert row["r_w_target, last 50k"] == last_50k["r_w_target"]
         assert row["switch"] == f"{int(float(run[-1]['t_switch'])) // 1000}k"
         assert row["largest mean Q after 100k"] == f"{max(q[100:]):.1f}"
-        # Phase 0's largest mean Q above (1 + alpha H) / (1 - gamma), gamma 0.99.
-        a, h = (np.array([float(r[k]) for r in run]) for k in ("alpha", "entropy"))
-        phase0 = np.array([r["phase"] == "0" for r in run])
-        excess = np.where(phase0, np.array(q) - (1 + a * h) / (1 - 0.99), np.nan)
-        i = int(np.nanargmax(excess))
-        assert row["phase-0 excess (chunk)"].startswith(f"{excess[i]:.1f} ({i + 1})")
+        excess, chunk = critics[float(tau)].largest_excess(phase0=True)
+        assert row["phase-0 excess (chunk)"].startswith(f"{excess:.1f} ({chunk})")
+
+
+def _text(path: str) -> str:
+    """A README with its line breaks and indents folded to single spaces."""
+    return " ".join(open(path).read().split())
+
+
+MANISKILL = ("PickCubeMO-v1", "LiftPegUprightMO-v1", "PullCubeMO-v1", "PullCubeToolMO-v1")
+
+
+def test_the_maniskill_phase_0_overestimate_is_the_metrics(tmp_path):
+    """Each ManiSkill3 RC-SAC run's largest phase-0 excess over the soft-value
+    bound (``experiments.paper.soft_bound``), and the PickCubeMO-v1 probe's at
+    tau 0.995, are the numbers the project README and the folders' READMEs give."""
+    excess = {}
+    for task in MANISKILL:
+        folder = os.path.join(RESULTS, f"cpu-2026-12-24-{task}-200k-1seed")
+        (rc,) = [c for c in soft_bound.critics(folder) if c.curriculum == "rc"]
+        excess[task] = rc.largest_excess(phase0=True)
+    project = _text(os.path.join(REPO, "README.md"))
+    assert ("by {:.0f} on PickCubeMO-v1, {:.0f} on LiftPegUprightMO-v1, {:.0f} on "
+            "PullCubeMO-v1 and {:.0f} on PullCubeToolMO-v1".format(
+                *(excess[t][0] for t in MANISKILL))) in project
+    folder = {t: _text(os.path.join(RESULTS, f"cpu-2026-12-24-{t}-200k-1seed", "README.md"))
+              for t in MANISKILL}
+    assert "{:.1f} at chunk {}".format(*excess["PickCubeMO-v1"]) in folder["PickCubeMO-v1"]
+    assert ("largest excess over the bound was {:.1f}, at chunk {}".format(
+        *excess["LiftPegUprightMO-v1"]) in folder["LiftPegUprightMO-v1"])
+    assert ("| seed 0, tau 0.99 (the run above) | 156k | 325.5 (200) | {:.1f} ({}) |".format(
+        *excess["PullCubeToolMO-v1"]) in folder["PullCubeToolMO-v1"])
+    probe = {c.swept["tau"]: c for c in
+             soft_bound.critics(_probe("pickcube_rc_sac_tau_cpu", tmp_path))}
+    late, chunk = probe[0.995].largest_excess(phase0=True)
+    assert chunk == 95
+    assert f"stood {late:.1f} above the soft-value bound" in folder["PickCubeMO-v1"]
+    assert f"rose {late:.1f} above it by 95k" in project
+
+
+def test_no_dm_control_phase_0_sac_critic_exceeds_the_soft_value_bound():
+    """As the PickCubeMO-v1 README says: across every committed DM Control SAC
+    program, no phase-0 chunk's mean Q exceeds its bound, and the closest is
+    the one it names."""
+    closest = []
+    for where, _, files in os.walk(RESULTS):
+        if "config.yaml" not in files:
+            continue
+        with open(os.path.join(where, "config.yaml")) as f:
+            settings = yaml.safe_load(f)
+        if settings["algo"] != "sac" or envs.family(settings["env"]) != "dmc":
+            continue
+        for c in soft_bound.critics(where):
+            if (found := c.largest_excess(phase0=True)) is not None:
+                closest.append((found[0], settings["env"]))
+    assert len(closest) >= 20
+    excess, env = max(closest)
+    assert excess < 0
+    assert (f"the closest is {-excess:.1f} below it, {env}," in
+            _text(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-200k-1seed", "README.md")))
 
 
 def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():

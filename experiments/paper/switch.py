@@ -66,7 +66,8 @@ class Replay:
         return n, int(self.step[end - n + 1]), int(self.step[end])
 
 
-def _read(where: str) -> tuple[dict, list[dict]]:
+def read_program(where: str) -> tuple[dict, list[dict]]:
+    """A program directory's config.yaml settings and its metrics rows."""
     with open(os.path.join(where, "config.yaml")) as f:
         settings = yaml.safe_load(f)
     for name in ("metrics.csv", "metrics.csv.gz"):
@@ -147,7 +148,7 @@ def _replay(cfg, params, r, chunk_steps, prefill_chunks):
 
 def replay(where: str) -> list[Replay]:
     """Every curriculum run of the program in directory ``where``, each replayed."""
-    settings, rows = _read(where)
+    settings, rows = read_program(where)
     cfg = _config(settings)
     chunk_steps, prefill = settings["chunk_steps"], settings["prefill_steps"]
     # A program of one curriculum mode logs no curriculum column.
