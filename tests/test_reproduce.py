@@ -611,6 +611,30 @@ def test_the_estimate_reads_rcjax_s_records_only(tmp_path):
     assert {r.algo for r in estimate.load_rates()} <= set(CHOICES["algo"])
 
 
+def test_the_estimate_reads_records_of_the_protocol_only(tmp_path):
+    """A record at a smaller buffer or at bfloat16 matmuls times another
+    program than ``reproduce run``'s; one without the keys predates them."""
+    import json
+
+    base = {"env": "walker-run", "physics": "mujoco", "algo": "sac", "runs": 1,
+            "compile_s": 1.0, "device": "cpu"}
+    (tmp_path / "agent_steps.json").write_text(json.dumps([
+        {**base, "agent_steps_per_s": 100.0, "buffer_capacity": 1_000_000,
+         "matmul_dtype": "float32"},
+        {**base, "agent_steps_per_s": 200.0, "buffer_capacity": 100_000,
+         "matmul_dtype": "float32"},
+        {**base, "agent_steps_per_s": 300.0, "buffer_capacity": 1_000_000,
+         "matmul_dtype": "bfloat16"},
+        {**base, "agent_steps_per_s": 50.0}]))
+    assert estimate.PROTOCOL == {"buffer_capacity": 1_000_000, "matmul_dtype": "float32"}
+    assert [r.agent_steps_per_s for r in estimate.load_rates(str(tmp_path))] == [100.0, 50.0]
+    assert [r.agent_steps_per_s for r in estimate.load_rates(
+        str(tmp_path), {"buffer_capacity": 100_000})] == [200.0, 50.0]
+    # The repository's own: its 100k-buffer CPU walker-run records are left out.
+    assert not [r for r in estimate.load_rates()
+                if (r.device, r.env, r.agent_steps_per_s) == ("cpu", "walker-run", 172.0)]
+
+
 def test_the_speedup_curve_is_linear_between_the_measured_k_and_capped():
     """Hand values: 1 at n = 1; measured 3 at 1.5 gives 1.25 at 2 and holds
     1.5 beyond 3; a measured value above n is cut to n."""

@@ -25,6 +25,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from rcjax.config import CHOICES
+from rcjax.defaults import flat_defaults
+
+# The settings of a program that change its rate and that ``reproduce run``
+# leaves at their defaults: a record made at others (a smaller buffer, bfloat16
+# matmuls) times another protocol. A record without the key predates it.
+PROTOCOL = {k: flat_defaults()[k] for k in ("buffer_capacity", "matmul_dtype")}
 
 RESULTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                            "bench", "results")
@@ -73,14 +79,17 @@ def _records(results_dir: str):
             yield from (r for r in records if isinstance(r, dict))
 
 
-def load_rates(results_dir: str = RESULTS_DIR) -> list[Rate]:
-    """Every agent-steps record under ``results_dir``."""
+def load_rates(results_dir: str = RESULTS_DIR, protocol: dict | None = None) -> list[Rate]:
+    """Every agent-steps record under ``results_dir`` made at ``protocol``'s
+    settings (default :data:`PROTOCOL`)."""
+    protocol = PROTOCOL if protocol is None else protocol
     rates = []
     for r in _records(results_dir):
         # rcjax's own records: bench_suite also records the floor and Brax's,
         # and bench_brax_sac writes Brax's with no "kind" (its algo says it).
         if r.get("kind", "rcjax") == "rcjax" and str(r.get("algo", "sac")) in CHOICES["algo"] and \
-                {"env", "runs", "agent_steps_per_s", "device"} <= set(r):
+                {"env", "runs", "agent_steps_per_s", "device"} <= set(r) and \
+                all(r.get(k, v) == v for k, v in protocol.items()):
             compile_s = r.get("compile_s", r.get("first_train_call_s")) or 0.0
             rates.append(Rate(str(r["device"]), r["env"], r.get("physics"), int(r["runs"]),
                               float(r["agent_steps_per_s"]), float(compile_s),
