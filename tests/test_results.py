@@ -163,6 +163,10 @@ def test_folder_readme_numbers_are_its_metrics(folder, tmp_path):
                 env, w, metric = cells[0], None, "r_w_target"
             elif cells[0] in _METRICS:  # a row per metric, of the folder's one task
                 env, w, metric = exp.envs[0], None, _METRICS[cells[0]]
+            elif (named := [(e, m) for e in exp.envs for m in _METRICS
+                            if cells[0] == f"{e} {m}"]):  # a row per task and metric
+                (env, name), w = named[0], None
+                metric = _METRICS[name]
             elif re.fullmatch(r"\d*\.\d+", cells[0]) and cells[1] in _METRICS:
                 env, w, metric = exp.envs[0], float(cells[0]), _METRICS[cells[1]]
             else:
