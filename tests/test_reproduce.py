@@ -125,6 +125,17 @@ def test_smoothing_is_scipys_savitzky_golay_with_the_papers_window():
     np.testing.assert_array_equal(reproduce.smooth(y[:150], 200), y[:150])  # too short
 
 
+def test_a_shortened_run_is_smoothed_over_the_same_share_of_its_curve():
+    # 200 chunks over the paper's 2M steps; a 200k-step run spans a tenth of it.
+    assert reproduce.smooth_window(200, 2_000_000, 2_000_000) == 200
+    assert reproduce.smooth_window(200, 200_000, 2_000_000) == 20
+    assert reproduce.smooth_window(200, 500_000, 2_000_000) == 50
+    assert reproduce.smooth_window(100, 3_000_000, 2_000_000) == 100  # never above the paper's
+    assert reproduce.smooth_window(200, 5_000, 2_000_000) == 1  # smooth() leaves it raw
+    y = np.random.default_rng(1).normal(size=200).cumsum()
+    np.testing.assert_array_equal(reproduce.smooth(y, 1), y)
+
+
 def _write_run(run_dir, rows):
     os.makedirs(run_dir)
     with open(os.path.join(run_dir, "config.yaml"), "w") as f:

@@ -17,7 +17,8 @@ differ only in their curriculum (SAC and RC-SAC) are one program,
 ``report`` reads those run directories and writes ``report.md`` (per run the
 mean of each metric over its last 50k training steps, then mean ± std over
 seeds, as the paper's tables) and one PNG of curves per metric (the mean over
-seeds, Savitzky-Golay smoothed as the paper's figures, ± std shaded).
+seeds, Savitzky-Golay smoothed as the paper's figures, over the paper's window
+scaled to a shortened run's share of the protocol; ± std shaded).
 """
 
 from __future__ import annotations
@@ -630,6 +631,14 @@ def mean_std(values) -> tuple[float, float, int]:
     return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else float("nan"), len(v)
 
 
+def smooth_window(window: int, total: int, protocol: int) -> int:
+    """The paper's ``window`` (in chunks, over its protocol's ``protocol``
+    steps) scaled to a run of ``total`` steps, so that it spans the same share
+    of the curve: a shortened run's curve is not fitted whole by one window.
+    Never above ``window``."""
+    return max(1, round(window * min(1.0, total / protocol)))
+
+
 def smooth(y: np.ndarray, window: int) -> np.ndarray:
     """Savitzky-Golay over ``window`` points, polyorder 2 (the paper's figures).
     A curve shorter than the window stays raw: fitted whole, it would be one
@@ -734,8 +743,9 @@ def plot(exp: Experiment, groups: dict, metric: str, path: str) -> bool:
                 continue
             n = min(len(c) for c in g["curves"][metric])
             curves = np.stack([c[:n] for c in g["curves"][metric]])
-            mean = smooth(np.nanmean(curves, 0), exp.smooth)
-            std = smooth(np.nanstd(curves, 0), exp.smooth)
+            window = smooth_window(exp.smooth, g["total"], g["protocol"])
+            mean = smooth(np.nanmean(curves, 0), window)
+            std = smooth(np.nanstd(curves, 0), window)
             x = g["step"][:n]
             ax.plot(x, mean, label=job)
             ax.fill_between(x, mean - std, mean + std, alpha=0.2)
@@ -805,6 +815,11 @@ def report(exp: Experiment, root: str) -> str:
     if missing:
         lines += [f"Not run yet ({len(missing)}, left out): "
                   + ", ".join(os.path.relpath(d, out_dir) for d in missing) + ".", ""]
+    scaled = sorted({(smooth_window(exp.smooth, g["total"], g["protocol"]), g["total"])
+                     for g in groups.values() if g["total"] < g["protocol"]})
+    windows = (f"the paper's {exp.smooth} chunks scaled to a shortened run's share of the "
+               "protocol (" + ", ".join(f"{w} chunks at {t:,} steps" for w, t in scaled) + ")"
+               if scaled else f"{exp.smooth} chunks")
     for m in exp.metrics:
         png = f"{m.replace('=', '')}.png"
         lines += [f"## {m}", ""]
@@ -813,9 +828,8 @@ def report(exp: Experiment, root: str) -> str:
                       f"{exp.last_steps:,} last steps of its full protocol).", ""]
         if plot(exp, groups, m, os.path.join(out_dir, png)):
             lines += [table(exp, groups, m), "",
-                      f"![{m}]({png}) (mean over seeds, Savitzky-Golay smoothed over "
-                      f"{exp.smooth} chunks, polyorder 2, where a curve is that long; "
-                      f"± std shaded)", ""]
+                      f"![{m}]({png}) (mean over seeds, Savitzky-Golay smoothed with "
+                      f"polyorder 2 over {windows}; ± std shaded)", ""]
         else:
             lines += ["No run logs it.", ""]
     path = os.path.join(out_dir, "report.md")
