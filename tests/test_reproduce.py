@@ -537,14 +537,14 @@ def test_programs_side_by_side_share_the_card_s_memory():
 def test_the_estimate_interpolates_the_measured_rates_log_log():
     """Hand-computed: 1 run at 100 agent-steps/s, 4 runs at 400 (aggregate);
     2 runs: exp(mean(log 100, log 400)) = 200/s, so 2 x 1000 steps take 10 s
-    plus the larger compile (3 s)."""
-    rates = [estimate.Rate("card", "walker-run", "mujoco", 1, 100.0, 2.0),
-             estimate.Rate("card", "walker-run", "mujoco", 4, 400.0, 3.0),
+    plus the larger compile (3 s) and the larger init (0.5 s)."""
+    rates = [estimate.Rate("card", "walker-run", "mujoco", 1, 100.0, 2.0, init_s=0.5),
+             estimate.Rate("card", "walker-run", "mujoco", 4, 400.0, 3.0, init_s=0.25),
              estimate.Rate("card", "walker-run", "fast", 2, 1.0, 0.0),
              estimate.Rate("other", "walker-run", "mujoco", 2, 1.0, 0.0)]
     r = estimate.rate(rates, "card", "walker-run", "mujoco", 2)
     assert r.agent_steps_per_s == pytest.approx(200.0)
-    assert estimate.program_seconds(r, 2, 1000) == pytest.approx(13.0)
+    assert estimate.program_seconds(r, 2, 1000) == pytest.approx(13.5)
     # Outside the measured N the nearest end's aggregate rate holds.
     assert estimate.rate(rates, "card", "walker-run", "mujoco", 16).agent_steps_per_s == 400.0
     assert estimate.rate(rates, "card", "cheetah-run", "mujoco", 1) is None
@@ -624,21 +624,23 @@ def test_the_estimate_reads_rcjax_s_records_only(tmp_path):
 
 def test_the_estimate_reads_records_of_the_protocol_only(tmp_path):
     """A record at a smaller buffer or at bfloat16 matmuls times another
-    program than ``reproduce run``'s; one without the keys predates them."""
+    program than ``reproduce run``'s; one without the keys predates them (and
+    one without ``init_s`` counts no init)."""
     import json
 
     base = {"env": "walker-run", "physics": "mujoco", "algo": "sac", "runs": 1,
             "compile_s": 1.0, "device": "cpu"}
     (tmp_path / "agent_steps.json").write_text(json.dumps([
         {**base, "agent_steps_per_s": 100.0, "buffer_capacity": 1_000_000,
-         "matmul_dtype": "float32"},
+         "matmul_dtype": "float32", "init_s": 3.0},
         {**base, "agent_steps_per_s": 200.0, "buffer_capacity": 100_000,
          "matmul_dtype": "float32"},
         {**base, "agent_steps_per_s": 300.0, "buffer_capacity": 1_000_000,
          "matmul_dtype": "bfloat16"},
         {**base, "agent_steps_per_s": 50.0}]))
     assert estimate.PROTOCOL == {"buffer_capacity": 1_000_000, "matmul_dtype": "float32"}
-    assert [r.agent_steps_per_s for r in estimate.load_rates(str(tmp_path))] == [100.0, 50.0]
+    assert [(r.agent_steps_per_s, r.init_s) for r in estimate.load_rates(str(tmp_path))] == \
+        [(100.0, 3.0), (50.0, 0.0)]
     assert [r.agent_steps_per_s for r in estimate.load_rates(
         str(tmp_path), {"buffer_capacity": 100_000})] == [200.0, 50.0]
     # The repository's own: its 100k-buffer CPU walker-run records are left out.

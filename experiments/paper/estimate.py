@@ -51,6 +51,7 @@ class Rate:
     agent_steps_per_s: float
     compile_s: float
     algo: str = "sac"
+    init_s: float = 0.0  # building the runs' train state (env resets included)
 
 
 @dataclass(frozen=True)
@@ -93,7 +94,7 @@ def load_rates(results_dir: str = RESULTS_DIR, protocol: dict | None = None) -> 
             compile_s = r.get("compile_s", r.get("first_train_call_s")) or 0.0
             rates.append(Rate(str(r["device"]), r["env"], r.get("physics"), int(r["runs"]),
                               float(r["agent_steps_per_s"]), float(compile_s),
-                              str(r.get("algo", "sac"))))
+                              str(r.get("algo", "sac")), float(r.get("init_s") or 0.0)))
     return rates
 
 
@@ -179,17 +180,19 @@ def rate(rates: list[Rate], device: str, env: str, physics: str | None,
         if r.algo == used:
             same.setdefault(r.runs, []).append(r)
     by_n = {n: Rate(device, env, physics, n, sum(r.agent_steps_per_s for r in rs) / len(rs),
-                    sum(r.compile_s for r in rs) / len(rs), used) for n, rs in same.items()}
+                    sum(r.compile_s for r in rs) / len(rs), used,
+                    sum(r.init_s for r in rs) / len(rs)) for n, rs in same.items()}
     ns = sorted(by_n)
     lo = max([n for n in ns if n <= runs], default=ns[0])
     hi = min([n for n in ns if n >= runs], default=ns[-1])
     a, b = by_n[lo], by_n[hi]
     if lo == hi or runs <= ns[0] or runs >= ns[-1]:
         r = a if runs <= ns[0] else b
-        return Rate(device, env, physics, runs, r.agent_steps_per_s, r.compile_s, used)
+        return Rate(device, env, physics, runs, r.agent_steps_per_s, r.compile_s, used, r.init_s)
     t = (math.log(runs) - math.log(lo)) / (math.log(hi) - math.log(lo))
     value = math.exp((1 - t) * math.log(a.agent_steps_per_s) + t * math.log(b.agent_steps_per_s))
-    return Rate(device, env, physics, runs, value, max(a.compile_s, b.compile_s), used)
+    return Rate(device, env, physics, runs, value, max(a.compile_s, b.compile_s), used,
+                max(a.init_s, b.init_s))
 
 
 def spread(rates: list[Rate], others: list[Rate], device: str) -> tuple[float, float, int] | None:
@@ -209,5 +212,7 @@ def spread(rates: list[Rate], others: list[Rate], device: str) -> tuple[float, f
 
 
 def program_seconds(r: Rate, runs: int, steps: int) -> float:
-    """Compile plus ``runs * steps`` agent-steps at the rate ``r``."""
-    return r.compile_s + runs * steps / r.agent_steps_per_s
+    """Train-state init and compile plus ``runs * steps`` agent-steps at the rate
+    ``r`` (the process's own start-up, imports and env construction, is not
+    measured and is left out)."""
+    return r.init_s + r.compile_s + runs * steps / r.agent_steps_per_s
