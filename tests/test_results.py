@@ -247,6 +247,9 @@ def test_the_maniskill_phase_0_overestimate_is_the_metrics(tmp_path):
     folder = {t: _text(os.path.join(RESULTS, f"cpu-2026-12-24-{t}-200k-1seed", "README.md"))
               for t in MANISKILL}
     assert "{:.1f} at chunk {}".format(*excess["PickCubeMO-v1"]) in folder["PickCubeMO-v1"]
+    assert excess["PullCubeMO-v1"][1] == excess["PullCubeToolMO-v1"][1] == 42
+    assert ("PullCubeToolMO-v1 stood {:.0f} and {:.0f} above their bound at chunk 42".format(
+        excess["PullCubeMO-v1"][0], excess["PullCubeToolMO-v1"][0]) in folder["PickCubeMO-v1"])
     assert ("largest excess over the bound was {:.1f}, at chunk {}".format(
         *excess["LiftPegUprightMO-v1"]) in folder["LiftPegUprightMO-v1"])
     assert ("| seed 0, tau 0.99 (the run above) | 156k | 325.5 (200) | {:.1f} ({}) |".format(
