@@ -233,8 +233,9 @@ MANISKILL = ("PickCubeMO-v1", "LiftPegUprightMO-v1", "PullCubeMO-v1", "PullCubeT
 
 def test_the_maniskill_phase_0_overestimate_is_the_metrics(tmp_path):
     """Each ManiSkill3 RC-SAC run's largest phase-0 excess over the soft-value
-    bound (``experiments.paper.soft_bound``), and the PickCubeMO-v1 probe's at
-    tau 0.995, are the numbers the project README and the folders' READMEs give."""
+    bound (``experiments.paper.soft_bound``), the RC-TD3 runs' nearest approach
+    to theirs, and the PickCubeMO-v1 probe's at tau 0.995, are the numbers the
+    project README and the folders' READMEs give."""
     excess = {}
     for task in MANISKILL:
         folder = os.path.join(RESULTS, f"cpu-2026-12-24-{task}-200k-1seed")
@@ -254,6 +255,10 @@ def test_the_maniskill_phase_0_overestimate_is_the_metrics(tmp_path):
         *excess["LiftPegUprightMO-v1"]) in folder["LiftPegUprightMO-v1"])
     assert ("| seed 0, tau 0.99 (the run above) | 156k | 325.5 (200) | {:.1f} ({}) |".format(
         *excess["PullCubeToolMO-v1"]) in folder["PullCubeToolMO-v1"])
+    td3 = [c.largest_excess(phase0=True)[0] for task in MANISKILL for c in soft_bound.critics(
+        os.path.join(RESULTS, f"cpu-2026-12-24-{task}-td3-200k-1seed")) if c.curriculum == "rc"]
+    assert len(td3) == 4
+    assert f"critics stayed at least {-max(td3):.0f} under theirs" in project
     probe = {c.swept["tau"]: c for c in
              soft_bound.critics(_probe("pickcube_rc_sac_tau_cpu", tmp_path))}
     late, chunk = probe[0.995].largest_excess(phase0=True)
