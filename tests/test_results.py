@@ -15,7 +15,7 @@ import yaml
 
 import envs
 from experiments.paper import reproduce, soft_bound
-from experiments.paper.summarize import open_metrics
+from experiments.paper.summarize import open_metrics, windows
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, "experiments", "paper", "results")
@@ -265,6 +265,34 @@ def test_the_maniskill_phase_0_overestimate_is_the_metrics(tmp_path):
     assert chunk == 95
     assert f"stood {late:.1f} above the soft-value bound" in folder["PickCubeMO-v1"]
     assert f"rose {late:.1f} above it by 95k" in project
+
+
+def test_five_maniskill_baselines_lose_their_early_action_gains():
+    """The README's ManiSkill3 bullet: which baselines (run 0, w_target from
+    step 0) lost r_aux after 100k with a rising critic loss and no gain in
+    r_base, and the ranges it gives, per 20k window of their metrics."""
+    found, kept = {}, {}
+    for task in MANISKILL:
+        for algo, suffix in (("SAC", ""), ("TD3", "-td3")):
+            path = os.path.join(RESULTS, f"cpu-2026-12-24-{task}{suffix}-200k-1seed",
+                                "metrics.csv")
+            (last, r_aux), (_, loss), (_, r_base) = (
+                windows(path, 20_000, key)[0] for key in ("r_aux", "critic_loss", "r_base"))
+            assert last["curriculum"] == "none" and len(r_aux) == 10
+            loss = np.asarray(loss)
+            cell = (max(r_aux[:5]), min(r_aux[5:]), np.nanmax(loss[5:]) / np.nanmin(loss[:5]))
+            gain = max(r_base[5:]) - max(r_base[:5])
+            (found if cell[1] <= -1.6 and cell[2] >= 5 and gain <= 0.02 else kept)[
+                f"{algo} {task}"] = cell
+    assert sorted(found) == ["SAC LiftPegUprightMO-v1", "SAC PullCubeMO-v1",
+                             "TD3 LiftPegUprightMO-v1", "TD3 PickCubeMO-v1",
+                             "TD3 PullCubeToolMO-v1"]
+    best, worst, rise = zip(*found.values())
+    project = _text(os.path.join(REPO, "README.md"))
+    assert (f"(best 20k window of r_aux {max(best):.1f} to {min(best):.1f}) and lost part of "
+            f"that after it (worst window {max(worst):.1f} to {min(worst):.1f}) while their "
+            f"critic loss rose {min(rise):.0f}-{max(rise):.0f}x") in project
+    assert f"gave up as much r_aux ({kept['TD3 PullCubeMO-v1'][1]:.2f})" in project
 
 
 def test_no_dm_control_phase_0_sac_critic_exceeds_the_soft_value_bound():
