@@ -94,31 +94,26 @@ def _gamma(settings: dict, row: dict) -> float:
 
 def critics(where: str, r_max: float | None = None) -> list[Critic]:
     """Every run of the program in directory ``where``, with its per-chunk bound."""
-    settings, rows = read_program(where)
+    settings, per_run = read_program(where)
     if r_max is None:
         family = envs.family(settings["env"])
         if family not in R_MAX:
             raise ValueError(f"env={settings['env']!r}: its largest per-step reward is not "
                              f"known here; give r_max (known for {', '.join(R_MAX)})")
         r_max = R_MAX[family]
-    mode = settings["curriculum"] if isinstance(settings["curriculum"], str) else "rc"
-    per_run: dict[int, list[dict]] = {}
-    for row in rows:
-        per_run.setdefault(int(row["run"]), []).append(row)
     out = []
-    for run, mine in sorted(per_run.items()):
-        mine.sort(key=lambda r: int(r["step"]))
+    for run, mine in per_run.items():
         began0 = np.array([True] + [int(r["phase"]) == 0 for r in mine[:-1]])
         q = np.array([float(r["q_mean"]) for r in mine])
         logged = ~np.isnan(q)  # the prefill chunks train nothing
         col = {k: np.array([float(r.get(k, "nan")) for r in mine])[logged]  # TD3: no alpha
                for k in ("chunk", "step", "alpha", "entropy")}
         out.append(Critic(
-            run=run, seed=int(mine[0]["seed"]), curriculum=mine[0].get("curriculum", mode),
+            run=run, seed=int(mine[0]["seed"]), curriculum=mine[0]["curriculum"],
             swept={k: float(mine[0][k]) for k in LEAVES if k in mine[0] and k != "w_target"},
             chunk=col["chunk"].astype(int), step=col["step"].astype(int), q_mean=q[logged],
             bound=bound(col["alpha"], col["entropy"], _gamma(settings, mine[0]), r_max),
-            phase0=began0[logged] & (mine[0].get("curriculum", mode) == "rc")))
+            phase0=began0[logged] & (mine[0]["curriculum"] == "rc")))
     return out
 
 

@@ -66,15 +66,23 @@ class Replay:
         return n, int(self.step[end - n + 1]), int(self.step[end])
 
 
-def read_program(where: str) -> tuple[dict, list[dict]]:
-    """A program directory's config.yaml settings and its metrics rows."""
+def read_program(where: str) -> tuple[dict, dict[int, list[dict]]]:
+    """A program directory's config.yaml settings and its metrics rows by run,
+    each run's in step order, every row with its ``curriculum`` (a program of
+    one curriculum mode logs no such column)."""
     with open(os.path.join(where, "config.yaml")) as f:
         settings = yaml.safe_load(f)
+    mode = settings["curriculum"] if isinstance(settings["curriculum"], str) else "rc"
     for name in ("metrics.csv", "metrics.csv.gz"):
         path = os.path.join(where, name)
         if os.path.exists(path):
+            runs: dict[int, list[dict]] = {}
             with open_metrics(path) as f:
-                return settings, list(csv.DictReader(f))
+                for row in csv.DictReader(f):
+                    row.setdefault("curriculum", mode)
+                    runs.setdefault(int(row["run"]), []).append(row)
+            return settings, {run: sorted(rows, key=lambda r: int(r["step"]))
+                              for run, rows in sorted(runs.items())}
     raise FileNotFoundError(f"{where} holds neither metrics.csv nor metrics.csv.gz")
 
 
@@ -148,20 +156,13 @@ def _replay(cfg, params, r, chunk_steps, prefill_chunks):
 
 def replay(where: str) -> list[Replay]:
     """Every curriculum run of the program in directory ``where``, each replayed."""
-    settings, rows = read_program(where)
+    settings, every_run = read_program(where)
     cfg = _config(settings)
     chunk_steps, prefill = settings["chunk_steps"], settings["prefill_steps"]
-    # A program of one curriculum mode logs no curriculum column.
-    mode = settings["curriculum"] if isinstance(settings["curriculum"], str) else "rc"
-    per_run: dict[int, list[dict]] = {}
-    for row in rows:
-        if row.get("curriculum", mode) == "rc":
-            per_run.setdefault(int(row["run"]), []).append(row)
+    per_run = {run: rows for run, rows in every_run.items() if rows[0]["curriculum"] == "rc"}
     runs = sorted(per_run)
     if not runs:
         return []
-    for run in runs:
-        per_run[run].sort(key=lambda r: int(r["step"]))
     steps = np.array([int(r["step"]) for r in per_run[runs[0]]])
     for run in runs:
         mine = np.array([int(r["step"]) for r in per_run[run]])
