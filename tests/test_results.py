@@ -331,3 +331,26 @@ def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
     assert {"r_base", "q_mean", "critic_loss", "alpha"} <= columns
     for a, b in zip(probe, committed):
         assert {c: a[c] for c in columns} == {c: b[c] for c in columns}
+
+
+def test_the_pullcubetool_three_seed_critics_are_the_metrics():
+    """The PullCubeToolMO-v1 three-seed README and the project README: each
+    RC-SAC phase-0 critic's overestimate, and no late divergence as in the
+    one-seed program (mean Q 325.5 at 200k)."""
+    three = soft_bound.critics(os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed"))
+    rc = sorted((c for c in three if c.curriculum == "rc"), key=lambda c: c.seed)
+    sac = [c for c in three if c.curriculum == "none"]
+    assert len(rc) == len(sac) == 3
+    folder = _text(os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
+                                "README.md"))
+    excess = [c.largest_excess(phase0=True) for c in rc]
+    assert ("{:.1f}, {:.1f} and {:.1f} above the soft-value bound (chunks {}, {}, {})".format(
+        *(e for e, _ in excess), *(k for _, k in excess))) in folder
+    late = [c.largest_q_after(100_000) for c in rc]
+    assert f"mean Q after 100k is {min(late):.1f}-{max(late):.1f}" in folder
+    assert f"at most {max(c.largest_q_after(100_000) for c in sac):.1f} for the SAC" in folder
+    assert f"stayed at least {int(-max(c.largest_excess()[0] for c in sac))} under it" in folder
+    assert f"(mean Q at most {max(late):.0f} after 100k)" in _text(os.path.join(REPO, "README.md"))
+    (one,) = [c for c in soft_bound.critics(os.path.join(
+        RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-1seed")) if c.curriculum == "rc"]
+    assert one.peak() == (pytest.approx(325.5, abs=0.05), 200)
