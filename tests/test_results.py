@@ -354,3 +354,20 @@ def test_the_pullcubetool_three_seed_critics_are_the_metrics():
     (one,) = [c for c in soft_bound.critics(os.path.join(
         RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-1seed")) if c.curriculum == "rc"]
     assert one.peak() == (pytest.approx(325.5, abs=0.05), 200)
+
+
+def test_the_pullcubetool_three_seed_pairs_are_the_metrics():
+    """The per-seed r_w_target (last 50k) that the three-seed README and the
+    project README's ManiSkill3 bullet give, SAC and RC-SAC by seed."""
+    folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed")
+    per_run = windows(os.path.join(folder, "metrics.csv.gz"), 50_000, "r_w_target")
+    last = {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
+            for row, means in per_run.values()}
+    readme = _text(os.path.join(folder, "README.md"))
+    assert f"{last['none', 0]} and {last['none', 1]} (paper 0.00 ± 0.00)" in readme
+    assert f"Its {last['none', 2]} sets the cell's std" in readme
+    assert ("({} / {}, {} / {}, {} / {})".format(
+        *(last[mode, s] for s in range(3) for mode in ("rc", "none")))) in readme
+    project = _text(os.path.join(REPO, "README.md"))
+    assert f"({last['none', 0]} and {last['none', 1]} against 0.00 ± 0.00)" in project
+    assert f"after 100k ({last['none', 2]})" in project
