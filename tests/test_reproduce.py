@@ -713,9 +713,12 @@ def test_the_sharing_records_are_read_apart_from_the_rates(tmp_path):
     # The repository's own: three host-physics programs on an H100.
     h100 = estimate.speedup_curve(estimate.load_sharing(), "NVIDIA H100 80GB HBM3", "mujoco")
     assert h100 is not None and h100(3) == pytest.approx(1.72)
-    # And an H200's: two reacher programs at 607 and 600 per run, 749 and 834 alone.
+    # And an H200's, the mean of two pairs: reacher at 607 and 600 per run
+    # (749 and 834 alone), ball_in_cup-catch and fish-upright at 397 and 390
+    # (571 and 514 alone).
     h200 = estimate.speedup_curve(estimate.load_sharing(), "NVIDIA H200", "mujoco")
-    assert h200 is not None and h200(2) == pytest.approx(607 / 749.3 + 600 / 834.1, abs=0.005)
+    pairs = (607 / 749.3 + 600 / 834.1, 396.7 / 571.2 + 390.0 / 513.6)
+    assert h200 is not None and h200(2) == pytest.approx(sum(pairs) / 2, abs=0.005)
 
 
 def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
