@@ -371,3 +371,55 @@ def test_the_pullcubetool_three_seed_pairs_are_the_metrics():
     project = _text(os.path.join(REPO, "README.md"))
     assert f"({last['none', 0]} and {last['none', 1]} against 0.00 ± 0.00)" in project
     assert f"after 100k ({last['none', 2]})" in project
+
+
+def _first_pass(path: str, threshold: float = 0.9, chunks: int = 10) -> dict:
+    """Per (curriculum, seed): the step at which a run's mean r_base over
+    ``chunks`` consecutive chunks first reaches ``threshold`` (None if never)."""
+    with open_metrics(path) as f:
+        rows = list(csv.DictReader(f))
+    out = {}
+    for key in {(r["curriculum"], int(r["seed"])) for r in rows}:
+        run = sorted((r for r in rows if (r["curriculum"], int(r["seed"])) == key),
+                     key=lambda r: int(r["step"]))
+        base = np.convolve([float(r["r_base"]) for r in run], np.ones(chunks) / chunks, "valid")
+        hits = np.flatnonzero(base >= threshold)
+        out[key] = int(run[hits[0] + chunks - 1]["step"]) if hits.size else None
+    return out
+
+
+def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
+    """The per-seed numbers the H200 ball_in_cup-catch / fish-upright README
+    and the project README's bullets give: r_w_target pairs, r_base by seed,
+    and when each run's r_base first held 0.9."""
+    folder = os.path.join(RESULTS, "h200-2026-12-24-ball_in_cup-fish-upright-sac-500k-3seed")
+    readme = _text(os.path.join(folder, "README.md"))
+    project = _text(os.path.join(REPO, "README.md"))
+
+    def last(task, key):
+        per_run = windows(os.path.join(folder, task, "metrics.csv.gz"), 50_000, key)
+        return {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
+                for row, means in per_run.values()}
+
+    def pairs(values):
+        return ", ".join(f"{values['rc', s]} / {values['none', s]}" for s in range(3))
+
+    ball, fish = last("ball_in_cup-catch", "r_w_target"), last("fish-upright", "r_w_target")
+    assert f"(RC-SAC / SAC, seeds 0-2): {pairs(ball)}." in readme
+    assert f"every seed pair: {pairs(fish)}, with" in readme
+    assert all(fish["rc", s] > fish["none", s] for s in range(3))
+    base = last("fish-upright", "r_base")
+    rc, sac = ("{}, {} and {}".format(*(base[m, s] for s in range(3))) for m in ("rc", "none"))
+    assert f"with r_base {rc} against SAC's {sac}." in readme
+    assert f"r_base over the last 50k {rc} against {sac})" in project
+    passed = _first_pass(os.path.join(folder, "ball_in_cup-catch", "metrics.csv.gz"))
+    assert ("first passed 0.9 at {}k, {}k and {}k for SAC and at {}k, {}k and {}k".format(
+        *(passed[m, s] // 1000 for m in ("none", "rc") for s in range(3)))) in readme
+    earlier = sum(passed["none", s] < passed["rc", s] for s in range(3))
+    assert earlier == 2
+    assert "SAC learned the catch before RC-SAC in two seed pairs of three" in project
+    fish_passed = _first_pass(os.path.join(folder, "fish-upright", "metrics.csv.gz"))
+    assert all(fish_passed["none", s] is None for s in range(3))
+    assert [fish_passed["rc", s] for s in (0, 2)] == [363_000, 398_000]
+    assert "seed 0 at 363k, when its 10-chunk r_base first passed 0.9" in readme
+    assert "seed 2 at 483k, 85k after its r_base first passed 0.9 (398k)" in readme
