@@ -423,3 +423,40 @@ def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
     assert [fish_passed["rc", s] for s in (0, 2)] == [363_000, 398_000]
     assert "seed 0 at 363k, when its 10-chunk r_base first passed 0.9" in readme
     assert "seed 2 at 483k, 85k after its r_base first passed 0.9 (398k)" in readme
+
+
+def test_the_pullcube_three_seed_runs_are_the_metrics():
+    """The PullCubeMO-v1 three-seed README and the project README's bullet:
+    per-seed success and r_w_target pairs, SAC seed 0's critic divergence and
+    the RC-SAC phase-0 overestimates, from its metrics."""
+    folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeMO-v1-200k-3seed")
+    metrics = os.path.join(folder, "metrics.csv.gz")
+    readme = _text(os.path.join(folder, "README.md"))
+    project = _text(os.path.join(REPO, "README.md"))
+
+    def last(key):
+        return {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
+                for row, means in windows(metrics, 50_000, key).values()}
+
+    success, score = last("success_rate"), last("r_w_target")
+    assert ("RC-SAC {}, {} and {} (seeds 0-2), SAC {}, {} and {}".format(
+        *(success[m, s] for m in ("rc", "none") for s in range(3)))) in readme
+    learned = sorted(s for s in range(3) if float(success["rc", s]) > 0.1)
+    assert learned == [1, 2] and all(float(success["none", s]) < 0.01 for s in range(3))
+    assert (f"two seeds (success in the last 1,000 episodes {success['rc', 1]} and "
+            f"{success['rc', 2]}, one of them still in phase 0) and SAC in none (at most "
+            f"{max(success['none', s] for s in range(3))})") in project
+    assert "({} / {}, {} / {}, {} / {}, RC-SAC / SAC)".format(
+        *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
+    critics = {(c.curriculum, c.seed): c for c in soft_bound.critics(folder)}
+    peak, chunk = critics["none", 0].peak()
+    excess, at = critics["none", 0].largest_excess()
+    assert (f"to {peak:.1f} at chunk {chunk}, {excess:.1f} above the soft-value bound at "
+            f"chunk {at}") in readme
+    assert f"(mean Q {peak:.0f} at chunk {chunk}, {excess:.0f} above its bound)" in project
+    over = [critics["rc", s].largest_excess(phase0=True) for s in range(3)]
+    assert "{:.1f}, {:.1f} and {:.1f} above the soft-value bound (chunks {}, {}, {})".format(
+        *(e for e, _ in over), *(k for _, k in over)) in readme
+    switches = {int(row["seed"]): int(row["t_switch"])
+                for row, _ in windows(metrics, 50_000).values() if row["curriculum"] == "rc"}
+    assert [switches[s] for s in range(3)] == [103_000, 110_000, -1]
