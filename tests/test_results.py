@@ -460,3 +460,35 @@ def test_the_pullcube_three_seed_runs_are_the_metrics():
     switches = {int(row["seed"]): int(row["t_switch"])
                 for row, _ in windows(metrics, 50_000).values() if row["curriculum"] == "rc"}
     assert [switches[s] for s in range(3)] == [103_000, 110_000, -1]
+
+
+def test_the_pickcube_td3_tau_probe_is_its_metrics():
+    """The PickCubeMO-v1 TD3 probe: its tau 0.99 run, trained beside a tau
+    0.995 run, equals the committed TD3 baseline (trained beside RC-TD3) in
+    every logged column of its 140 chunks, and the windows its README gives
+    are its metrics."""
+    with open_metrics(os.path.join(DIAGNOSTICS, "pickcube_td3_tau_cpu.csv.gz")) as f:
+        probe = list(csv.DictReader(f))
+    with open_metrics(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
+                                   "metrics.csv")) as f:
+        committed = [r for r in csv.DictReader(f) if r["curriculum"] == "none"]
+    at = {tau: [r for r in probe if r["tau"] == tau] for tau in ("0.99", "0.995")}
+    assert len(at["0.99"]) == len(at["0.995"]) == 140
+    columns = (set(probe[0]) & set(committed[0])) - {"run"}
+    assert {"r_base", "r_aux", "q_mean", "critic_loss"} <= columns
+    for a, b in zip(at["0.99"], committed):
+        assert {c: a[c] for c in columns} == {c: b[c] for c in columns}
+
+    def per_10k(rows, key):
+        v = np.array([float(r[key]) for r in rows])
+        return [f"{m:.3f}" for m in v.reshape(-1, 10).mean(1)]
+
+    slow, fast = per_10k(at["0.995"], "r_w_target"), per_10k(at["0.99"], "r_w_target")
+    held = [float(x) for x in slow[3:]]
+    readme = _text(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
+                                "README.md"))
+    assert f"r_w_target {max(held):.3f} to {min(held):.3f} per 10k window from 30k" in readme
+    assert {per_10k(at["0.995"], "critic_loss")[k] for k in range(8, 14)} == {"0.014"}
+    assert "(r_w_target {}, {}, {} and {} per 10k window from 100k".format(*fast[10:]) in readme
+    loss = per_10k(at["0.99"], "critic_loss")
+    assert "critic loss {} over 90k-100k, then {}, {}, {} and {}".format(*loss[9:]) in readme
