@@ -317,6 +317,16 @@ def test_no_dm_control_phase_0_sac_critic_exceeds_the_soft_value_bound():
             _text(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-200k-1seed", "README.md")))
 
 
+def _assert_same_run(probe: list[dict], committed: list[dict], logged: set[str]) -> None:
+    """A probe's run equals a committed run chunk by chunk, over the probe's
+    chunks, in every column both log (``run``, its index in the program,
+    aside); ``logged`` must be among them."""
+    columns = (set(probe[0]) & set(committed[0])) - {"run"}
+    assert logged <= columns
+    for a, b in zip(probe, committed):
+        assert {c: a[c] for c in columns} == {c: b[c] for c in columns}
+
+
 def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
     """The PickCubeMO-v1 probe's tau 0.99 run, trained beside a tau 0.995
     run, equals the results folder's RC-SAC run (trained beside SAC) in every
@@ -327,10 +337,14 @@ def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
                                    "metrics.csv")) as f:
         committed = [r for r in csv.DictReader(f) if r["curriculum"] == "rc"]
     assert len(probe) == 100
-    columns = (set(probe[0]) & set(committed[0])) - {"run"}
-    assert {"r_base", "q_mean", "critic_loss", "alpha"} <= columns
-    for a, b in zip(probe, committed):
-        assert {c: a[c] for c in columns} == {c: b[c] for c in columns}
+    _assert_same_run(probe, committed, {"r_base", "q_mean", "critic_loss", "alpha"})
+
+
+def _last_window(path: str, key: str, window: int = 50_000) -> dict:
+    """Per (curriculum, seed): a run's mean ``key`` over its last ``window``
+    steps, as the READMEs print it (3 decimals)."""
+    return {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
+            for row, means in windows(path, window, key).values()}
 
 
 def test_the_pullcubetool_three_seed_critics_are_the_metrics():
@@ -360,9 +374,7 @@ def test_the_pullcubetool_three_seed_pairs_are_the_metrics():
     """The per-seed r_w_target (last 50k) that the three-seed README and the
     project README's ManiSkill3 bullet give, SAC and RC-SAC by seed."""
     folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed")
-    per_run = windows(os.path.join(folder, "metrics.csv.gz"), 50_000, "r_w_target")
-    last = {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
-            for row, means in per_run.values()}
+    last = _last_window(os.path.join(folder, "metrics.csv.gz"), "r_w_target")
     readme = _text(os.path.join(folder, "README.md"))
     assert f"{last['none', 0]} and {last['none', 1]} (paper 0.00 ± 0.00)" in readme
     assert f"Its {last['none', 2]} sets the cell's std" in readme
@@ -373,18 +385,15 @@ def test_the_pullcubetool_three_seed_pairs_are_the_metrics():
     assert f"after 100k ({last['none', 2]})" in project
 
 
-def _first_pass(path: str, threshold: float = 0.9, chunks: int = 10) -> dict:
+def _first_pass(path: str, threshold: float = 0.9, chunks: int = 10, chunk_steps: int = 1000):
     """Per (curriculum, seed): the step at which a run's mean r_base over
     ``chunks`` consecutive chunks first reaches ``threshold`` (None if never)."""
-    with open_metrics(path) as f:
-        rows = list(csv.DictReader(f))
     out = {}
-    for key in {(r["curriculum"], int(r["seed"])) for r in rows}:
-        run = sorted((r for r in rows if (r["curriculum"], int(r["seed"])) == key),
-                     key=lambda r: int(r["step"]))
-        base = np.convolve([float(r["r_base"]) for r in run], np.ones(chunks) / chunks, "valid")
-        hits = np.flatnonzero(base >= threshold)
-        out[key] = int(run[hits[0] + chunks - 1]["step"]) if hits.size else None
+    for row, base in windows(path, chunk_steps, "r_base").values():
+        held = np.convolve(base, np.ones(chunks) / chunks, "valid")
+        hits = np.flatnonzero(held >= threshold)
+        out[row["curriculum"], int(row["seed"])] = (
+            int(hits[0] + chunks) * chunk_steps if hits.size else None)
     return out
 
 
@@ -397,9 +406,7 @@ def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
     project = _text(os.path.join(REPO, "README.md"))
 
     def last(task, key):
-        per_run = windows(os.path.join(folder, task, "metrics.csv.gz"), 50_000, key)
-        return {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
-                for row, means in per_run.values()}
+        return _last_window(os.path.join(folder, task, "metrics.csv.gz"), key)
 
     def pairs(values):
         return ", ".join(f"{values['rc', s]} / {values['none', s]}" for s in range(3))
@@ -407,7 +414,7 @@ def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
     ball, fish = last("ball_in_cup-catch", "r_w_target"), last("fish-upright", "r_w_target")
     assert f"(RC-SAC / SAC, seeds 0-2): {pairs(ball)}." in readme
     assert f"every seed pair: {pairs(fish)}, with" in readme
-    assert all(fish["rc", s] > fish["none", s] for s in range(3))
+    assert all(float(fish["rc", s]) > float(fish["none", s]) for s in range(3))
     base = last("fish-upright", "r_base")
     rc, sac = ("{}, {} and {}".format(*(base[m, s] for s in range(3))) for m in ("rc", "none"))
     assert f"with r_base {rc} against SAC's {sac}." in readme
@@ -434,18 +441,14 @@ def test_the_pullcube_three_seed_runs_are_the_metrics():
     readme = _text(os.path.join(folder, "README.md"))
     project = _text(os.path.join(REPO, "README.md"))
 
-    def last(key):
-        return {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
-                for row, means in windows(metrics, 50_000, key).values()}
-
-    success, score = last("success_rate"), last("r_w_target")
+    success, score = _last_window(metrics, "success_rate"), _last_window(metrics, "r_w_target")
     assert ("RC-SAC {}, {} and {} (seeds 0-2), SAC {}, {} and {}".format(
         *(success[m, s] for m in ("rc", "none") for s in range(3)))) in readme
     learned = sorted(s for s in range(3) if float(success["rc", s]) > 0.1)
     assert learned == [1, 2] and all(float(success["none", s]) < 0.01 for s in range(3))
     assert (f"two seeds (success in the last 1,000 episodes {success['rc', 1]} and "
             f"{success['rc', 2]}, one of them still in phase 0) and SAC in none (at most "
-            f"{max(success['none', s] for s in range(3))})") in project
+            f"{max((success['none', s] for s in range(3)), key=float)})") in project
     assert "({} / {}, {} / {}, {} / {}, RC-SAC / SAC)".format(
         *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
     critics = {(c.curriculum, c.seed): c for c in soft_bound.critics(folder)}
@@ -467,28 +470,26 @@ def test_the_pickcube_td3_tau_probe_is_its_metrics():
     0.995 run, equals the committed TD3 baseline (trained beside RC-TD3) in
     every logged column of its 140 chunks, and the windows its README gives
     are its metrics."""
-    with open_metrics(os.path.join(DIAGNOSTICS, "pickcube_td3_tau_cpu.csv.gz")) as f:
+    path = os.path.join(DIAGNOSTICS, "pickcube_td3_tau_cpu.csv.gz")
+    with open_metrics(path) as f:
         probe = list(csv.DictReader(f))
     with open_metrics(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
                                    "metrics.csv")) as f:
         committed = [r for r in csv.DictReader(f) if r["curriculum"] == "none"]
     at = {tau: [r for r in probe if r["tau"] == tau] for tau in ("0.99", "0.995")}
     assert len(at["0.99"]) == len(at["0.995"]) == 140
-    columns = (set(probe[0]) & set(committed[0])) - {"run"}
-    assert {"r_base", "r_aux", "q_mean", "critic_loss"} <= columns
-    for a, b in zip(at["0.99"], committed):
-        assert {c: a[c] for c in columns} == {c: b[c] for c in columns}
+    _assert_same_run(at["0.99"], committed, {"r_base", "r_aux", "q_mean", "critic_loss"})
 
-    def per_10k(rows, key):
-        v = np.array([float(r[key]) for r in rows])
-        return [f"{m:.3f}" for m in v.reshape(-1, 10).mean(1)]
+    def per_10k(tau, key):
+        (means,) = [m for row, m in windows(path, 10_000, key).values() if row["tau"] == tau]
+        return [f"{m:.3f}" for m in means]
 
-    slow, fast = per_10k(at["0.995"], "r_w_target"), per_10k(at["0.99"], "r_w_target")
+    slow, fast = per_10k("0.995", "r_w_target"), per_10k("0.99", "r_w_target")
     held = [float(x) for x in slow[3:]]
     readme = _text(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
                                 "README.md"))
     assert f"r_w_target {max(held):.3f} to {min(held):.3f} per 10k window from 30k" in readme
-    assert {per_10k(at["0.995"], "critic_loss")[k] for k in range(8, 14)} == {"0.014"}
+    assert {per_10k("0.995", "critic_loss")[k] for k in range(8, 14)} == {"0.014"}
     assert "(r_w_target {}, {}, {} and {} per 10k window from 100k".format(*fast[10:]) in readme
-    loss = per_10k(at["0.99"], "critic_loss")
+    loss = per_10k("0.99", "critic_loss")
     assert "critic loss {} over 90k-100k, then {}, {}, {} and {}".format(*loss[9:]) in readme
