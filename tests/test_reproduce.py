@@ -713,12 +713,13 @@ def test_the_sharing_records_are_read_apart_from_the_rates(tmp_path):
     # The repository's own: three host-physics programs on an H100.
     h100 = estimate.speedup_curve(estimate.load_sharing(), "NVIDIA H100 80GB HBM3", "mujoco")
     assert h100 is not None and h100(3) == pytest.approx(1.72)
-    # And an H200's, the mean of two pairs: reacher at 607 and 600 per run
-    # (749 and 834 alone), ball_in_cup-catch and fish-upright at 397 and 390
-    # (571 and 514 alone).
+    # And an H200's, the mean of three pairs: reacher SAC at 607 and 600 per
+    # run (749 and 834 alone), ball_in_cup-catch and fish-upright SAC at 397
+    # and 390 (571 and 514 alone), reacher TD3 at 623 and 630 (740 and 692).
     h200 = estimate.speedup_curve(estimate.load_sharing(), "NVIDIA H200", "mujoco")
-    pairs = (607 / 749.3 + 600 / 834.1, 396.7 / 571.2 + 390.0 / 513.6)
-    assert h200 is not None and h200(2) == pytest.approx(sum(pairs) / 2, abs=0.005)
+    pairs = (607 / 749.3 + 600 / 834.1, 396.7 / 571.2 + 390.0 / 513.6,
+             623.3 / 739.8 + 630.0 / 691.6)
+    assert h200 is not None and h200(2) == pytest.approx(sum(pairs) / 3, abs=0.005)
 
 
 def test_the_report_prints_the_papers_value_beside_ours(tmp_path):
