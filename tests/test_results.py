@@ -493,3 +493,54 @@ def test_the_pickcube_td3_tau_probe_is_its_metrics():
     assert "(r_w_target {}, {}, {} and {} per 10k window from 100k".format(*fast[10:]) in readme
     loss = per_10k("0.99", "critic_loss")
     assert "critic loss {} over 90k-100k, then {}, {}, {} and {}".format(*loss[9:]) in readme
+
+
+def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
+    """The H200 reacher TD3 README and the project README's bullets: per-seed
+    pairs, when r_base first held 0.9, reacher-hard's reached episodes, the
+    switches, and the critics' closest approach to their bound."""
+    folder = os.path.join(RESULTS, "h200-2026-12-24-reacher-td3-500k-3seed")
+    readme = _text(os.path.join(folder, "README.md"))
+    project = _text(os.path.join(REPO, "README.md"))
+
+    def metrics(task):
+        return os.path.join(folder, task, "metrics.csv.gz")
+
+    def pairs(task, key):
+        last = _last_window(metrics(task), key)
+        return ", ".join(f"{last['rc', s]} / {last['none', s]}" for s in range(3))
+
+    assert ("(RC-TD3 / TD3, seeds 0-2): r_w_target {}; r_base {}; r_aux {}.".format(
+        *(pairs("reacher-easy", k) for k in ("r_w_target", "r_base", "r_aux")))) in readme
+    passed = _first_pass(metrics("reacher-easy"))
+    assert ("first passed 0.9 at {}k, {}k and {}k for TD3, and at {}k, {}k and {}k".format(
+        *(passed[m, s] // 1000 for m in ("none", "rc") for s in range(3)))) in readme
+    assert sum(passed["rc", s] < passed["none", s] for s in range(3)) == 2
+
+    switches = {(task, int(row["seed"])): int(row["t_switch"])
+                for task in ("reacher-easy", "reacher-hard")
+                for row, _ in windows(metrics(task), 50_000).values() if row["curriculum"] == "rc"}
+    assert [switches["reacher-easy", s] for s in range(3)] == [461_000, 276_000, 337_000]
+    assert [switches["reacher-hard", s] for s in range(3)] == [-1, 490_000, 387_000]
+    assert "two of its switches came late (461k, 337k)" in project
+
+    hard = _last_window(metrics("reacher-hard"), "r_base")
+    assert "0.715, 0.693 and 0.811 against TD3's 0.109, 0.402 and 0.251" in readme
+    assert [hard["rc", s] for s in range(3)] == ["0.715", "0.693", "0.811"]
+    assert [hard["none", s] for s in range(3)] == ["0.109", "0.402", "0.251"]
+    reached = {(row["curriculum"], int(row["seed"])): int((np.asarray(base[-50:]) > 0.9).sum())
+               for row, base in windows(metrics("reacher-hard"), 1000, "r_base").values()}
+    assert [reached["rc", s] for s in range(3)] == [35, 34, 40]
+    assert [reached["none", s] for s in range(3)] == [5, 17, 12]
+    assert ("reached the target (r_base > 0.9) in {}, {} and {}, and TD3 in {}, {} and {}".format(
+        *(reached[m, s] for m in ("rc", "none") for s in range(3)))) in readme
+    score = _last_window(metrics("reacher-hard"), "r_w_target")
+    ahead = [s for s in range(3) if float(score["rc", s]) > float(score["none", s])]
+    assert ahead == [0, 2] and "scores above TD3 in two seed pairs of three" in project
+
+    excess = [(c.largest_excess()[0], c.curriculum, c.seed, c.largest_excess()[1])
+              for task in ("reacher-easy", "reacher-hard")
+              for c in soft_bound.critics(os.path.join(folder, task))]
+    top, mode, seed, chunk = max(excess)
+    assert (mode, seed) == ("rc", 2) and top < 0
+    assert f"reacher-easy RC-TD3 seed 2, {-top:.1f} below it at chunk {chunk}" in readme
