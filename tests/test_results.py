@@ -544,3 +544,49 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
     top, mode, seed, chunk = max(excess)
     assert (mode, seed) == ("rc", 2) and top < 0
     assert f"reacher-easy RC-TD3 seed 2, {-top:.1f} below it at chunk {chunk}" in readme
+
+
+def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
+    """The PullCubeMO-v1 TD3 three-seed README and the project README's
+    bullet: per-seed success and r_w_target, the switches, TD3 seed 1's late
+    loss and the critics' nearest approach to their bound."""
+    folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed")
+    metrics = os.path.join(folder, "metrics.csv.gz")
+    readme = _text(os.path.join(folder, "README.md"))
+    project = _text(os.path.join(REPO, "README.md"))
+
+    success, score = _last_window(metrics, "success_rate"), _last_window(metrics, "r_w_target")
+    assert ("RC-TD3 {}, {} and {} (seeds 0-2), TD3 {}, {} and {}".format(
+        *(success[m, s] for m in ("rc", "none") for s in range(3)))) in readme
+    assert [s for s in range(3) if float(success["rc", s]) > 0.5] == [0, 2]
+    assert [s for s in range(3) if float(success["none", s]) > 0.5] == [0]
+    assert (f"(success {success['rc', 0]} and {success['rc', 2]} in the last 1,000 episodes, "
+            f"both never switched) and TD3 in one ({success['none', 0]}; the others "
+            f"{success['none', 1]} and {success['none', 2]})") in project
+    assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
+        *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
+    assert all(float(score["rc", s]) < float(score["none", s]) for s in range(3))
+    switches = {int(row["seed"]): int(row["t_switch"])
+                for row, _ in windows(metrics, 50_000).values() if row["curriculum"] == "rc"}
+    assert [switches[s] for s in range(3)] == [-1, 134_000, -1]
+
+    def seed1(key):
+        (means,) = [m for row, m in windows(metrics, 10_000, key).values()
+                    if row["curriculum"] == "none" and row["seed"] == "1"]
+        return means
+
+    r_aux, q = seed1("r_aux"), seed1("q_mean")
+    held = r_aux[1:13]  # 10k-130k
+    assert f"r_aux held at {max(held):.2f} to {min(held):.2f} per 10k window from 10k to 130k" \
+        in readme
+    assert f"then fell to {r_aux[13]:.3f} and {r_aux[14]:.3f} over 130k-150k" in readme
+    assert f"mean Q rose from {q[12]:.1f} (120k-130k) to {q[16]:.1f} (160k-170k)" in readme
+    assert f"as its mean Q rose from {q[12]:.0f} to {q[16]:.0f}" in project
+
+    critics = soft_bound.critics(folder)
+    excess, chunk = max(c.largest_excess(phase0=True) for c in critics if c.curriculum == "rc")
+    (nearest,) = [c for c in critics if c.curriculum == "rc"
+                  and c.largest_excess(phase0=True) == (excess, chunk)]
+    assert nearest.seed == 2 and excess < 0
+    assert f"RC-TD3 seed 2's phase 0, {-excess:.1f} below it at chunk {chunk}" in readme
+    assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)})" in project
