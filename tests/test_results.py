@@ -432,14 +432,19 @@ def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
     assert "seed 2 at 483k, 85k after its r_base first passed 0.9 (398k)" in readme
 
 
+def _program_folder(name: str):
+    """A one-program results folder: its path, its metrics, its README and
+    the project README (both folded to single spaces)."""
+    folder = os.path.join(RESULTS, name)
+    return (folder, os.path.join(folder, "metrics.csv.gz"),
+            _text(os.path.join(folder, "README.md")), _text(os.path.join(REPO, "README.md")))
+
+
 def test_the_pullcube_three_seed_runs_are_the_metrics():
     """The PullCubeMO-v1 three-seed README and the project README's bullet:
     per-seed success and r_w_target pairs, SAC seed 0's critic divergence and
     the RC-SAC phase-0 overestimates, from its metrics."""
-    folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeMO-v1-200k-3seed")
-    metrics = os.path.join(folder, "metrics.csv.gz")
-    readme = _text(os.path.join(folder, "README.md"))
-    project = _text(os.path.join(REPO, "README.md"))
+    folder, metrics, readme, project = _program_folder("cpu-2026-12-24-PullCubeMO-v1-200k-3seed")
 
     success, score = _last_window(metrics, "success_rate"), _last_window(metrics, "r_w_target")
     assert ("RC-SAC {}, {} and {} (seeds 0-2), SAC {}, {} and {}".format(
@@ -550,10 +555,8 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
     """The PullCubeMO-v1 TD3 three-seed README and the project README's
     bullet: per-seed success and r_w_target, the switches, TD3 seed 1's late
     loss and the critics' nearest approach to their bound."""
-    folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed")
-    metrics = os.path.join(folder, "metrics.csv.gz")
-    readme = _text(os.path.join(folder, "README.md"))
-    project = _text(os.path.join(REPO, "README.md"))
+    folder, metrics, readme, project = _program_folder(
+        "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed")
 
     success, score = _last_window(metrics, "success_rate"), _last_window(metrics, "r_w_target")
     assert ("RC-TD3 {}, {} and {} (seeds 0-2), TD3 {}, {} and {}".format(
