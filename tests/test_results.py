@@ -593,3 +593,42 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
     assert nearest.seed == 2 and excess < 0
     assert f"RC-TD3 seed 2's phase 0, {-excess:.1f} below it at chunk {chunk}" in readme
     assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)})" in project
+
+
+def test_the_pullcube_sac_tau_probe_is_its_metrics():
+    """The PullCubeMO-v1 SAC probe: its tau 0.99 run, trained beside a tau
+    0.995 run, equals the committed SAC baseline (trained beside RC-SAC) in
+    every logged column of its 160 chunks, and the onsets and windows its
+    README and the project README give are its metrics."""
+    path = os.path.join(DIAGNOSTICS, "pullcube_sac_tau_cpu.csv.gz")
+    with open_metrics(path) as f:
+        probe = list(csv.DictReader(f))
+    folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeMO-v1-200k-1seed")
+    with open_metrics(os.path.join(folder, "metrics.csv")) as f:
+        committed = [r for r in csv.DictReader(f) if r["curriculum"] == "none"]
+    at = {tau: [r for r in probe if r["tau"] == tau] for tau in ("0.99", "0.995")}
+    assert len(at["0.99"]) == len(at["0.995"]) == 160
+    _assert_same_run(at["0.99"], committed, {"r_base", "r_aux", "q_mean", "critic_loss"})
+
+    onset = {tau: next(int(r["chunk"]) for r in rows
+                       if int(r["chunk"]) > 60 and float(r["r_aux"]) < -1.2)
+             for tau, rows in at.items()}
+    assert onset == {"0.99": 125, "0.995": 157}
+    readme = _text(os.path.join(folder, "README.md"))
+    assert "was chunk 125 at tau 0.99 and chunk 157 at 0.995" in readme
+    assert "but at 157k where at 0.99 it did at 125k" in _text(os.path.join(REPO, "README.md"))
+
+    def per_10k(tau, key):
+        (means,) = [m for row, m in windows(path, 10_000, key).values() if row["tau"] == tau]
+        return [f"{m:.3f}" for m in means]
+
+    fast, slow = per_10k("0.99", "r_w_target"), per_10k("0.995", "r_w_target")
+    held = sorted(fast[6:11], key=float)
+    assert f"r_w_target was {held[-1]} to {held[0]} per 10k window over 60k-110k" in readme
+    assert "then {}, {}, {}, {} and {} from 110k".format(*fast[11:]) in readme
+    held = sorted(slow[6:15], key=float)
+    assert f"r_w_target was {held[-1]} to {held[0]} per 10k window over 60k-150k" in readme
+    assert f"over 150k-160k, r_w_target was {slow[15]}, r_aux {per_10k('0.995', 'r_aux')[15]}" \
+        in readme
+    loss = per_10k("0.99", "critic_loss")
+    assert "critic loss went {} (100k-110k), {}, {}, {}, {}, {}".format(*loss[10:]) in readme
