@@ -327,17 +327,41 @@ def _assert_same_run(probe: list[dict], committed: list[dict], logged: set[str])
         assert {c: a[c] for c in columns} == {c: b[c] for c in columns}
 
 
+def _tau_probe(name: str, folder: str, curriculum: str, chunks: int, logged: set[str]):
+    """A tau probe's metrics path and its rows by tau, once its tau 0.99 run
+    (``chunks`` long) is checked to equal the ``curriculum`` run of the
+    results folder's one-seed program."""
+    path = os.path.join(DIAGNOSTICS, f"{name}.csv.gz")
+    with open_metrics(path) as f:
+        probe = list(csv.DictReader(f))
+    with open_metrics(os.path.join(RESULTS, folder, "metrics.csv")) as f:
+        committed = [r for r in csv.DictReader(f) if r["curriculum"] == curriculum]
+    at = {tau: [r for r in probe if r["tau"] == tau] for tau in ("0.99", "0.995")}
+    assert len(at["0.99"]) == chunks
+    _assert_same_run(at["0.99"], committed, logged)
+    return path, at
+
+
+def _means(path: str, window: int, key: str, **where: str) -> list[float]:
+    """The per-``window`` means of ``key`` of the one run whose logged
+    columns match ``where``."""
+    (means,) = [m for row, m in windows(path, window, key).values()
+                if all(row[k] == v for k, v in where.items())]
+    return means
+
+
+def _switches(path: str) -> dict:
+    """Per seed: the logged t_switch of a program's curriculum run (-1: never)."""
+    return {int(row["seed"]): int(row["t_switch"])
+            for row, _ in windows(path, 50_000).values() if row["curriculum"] == "rc"}
+
+
 def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
     """The PickCubeMO-v1 probe's tau 0.99 run, trained beside a tau 0.995
     run, equals the results folder's RC-SAC run (trained beside SAC) in every
     logged column of its 100 chunks, as its README says."""
-    with open_metrics(os.path.join(DIAGNOSTICS, "pickcube_rc_sac_tau_cpu.csv.gz")) as f:
-        probe = [r for r in csv.DictReader(f) if r["tau"] == "0.99"]
-    with open_metrics(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
-                                   "metrics.csv")) as f:
-        committed = [r for r in csv.DictReader(f) if r["curriculum"] == "rc"]
-    assert len(probe) == 100
-    _assert_same_run(probe, committed, {"r_base", "q_mean", "critic_loss", "alpha"})
+    _tau_probe("pickcube_rc_sac_tau_cpu", "cpu-2026-12-24-PickCubeMO-v1-200k-1seed", "rc", 100,
+               {"r_base", "q_mean", "critic_loss", "alpha"})
 
 
 def _last_window(path: str, key: str, window: int = 50_000) -> dict:
@@ -465,8 +489,7 @@ def test_the_pullcube_three_seed_runs_are_the_metrics():
     over = [critics["rc", s].largest_excess(phase0=True) for s in range(3)]
     assert "{:.1f}, {:.1f} and {:.1f} above the soft-value bound (chunks {}, {}, {})".format(
         *(e for e, _ in over), *(k for _, k in over)) in readme
-    switches = {int(row["seed"]): int(row["t_switch"])
-                for row, _ in windows(metrics, 50_000).values() if row["curriculum"] == "rc"}
+    switches = _switches(metrics)
     assert [switches[s] for s in range(3)] == [103_000, 110_000, -1]
 
 
@@ -475,19 +498,12 @@ def test_the_pickcube_td3_tau_probe_is_its_metrics():
     0.995 run, equals the committed TD3 baseline (trained beside RC-TD3) in
     every logged column of its 140 chunks, and the windows its README gives
     are its metrics."""
-    path = os.path.join(DIAGNOSTICS, "pickcube_td3_tau_cpu.csv.gz")
-    with open_metrics(path) as f:
-        probe = list(csv.DictReader(f))
-    with open_metrics(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
-                                   "metrics.csv")) as f:
-        committed = [r for r in csv.DictReader(f) if r["curriculum"] == "none"]
-    at = {tau: [r for r in probe if r["tau"] == tau] for tau in ("0.99", "0.995")}
-    assert len(at["0.99"]) == len(at["0.995"]) == 140
-    _assert_same_run(at["0.99"], committed, {"r_base", "r_aux", "q_mean", "critic_loss"})
+    path, at = _tau_probe("pickcube_td3_tau_cpu", "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
+                          "none", 140, {"r_base", "r_aux", "q_mean", "critic_loss"})
+    assert len(at["0.995"]) == 140
 
     def per_10k(tau, key):
-        (means,) = [m for row, m in windows(path, 10_000, key).values() if row["tau"] == tau]
-        return [f"{m:.3f}" for m in means]
+        return [f"{m:.3f}" for m in _means(path, 10_000, key, tau=tau)]
 
     slow, fast = per_10k("0.995", "r_w_target"), per_10k("0.99", "r_w_target")
     held = [float(x) for x in slow[3:]]
@@ -522,11 +538,9 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
         *(passed[m, s] // 1000 for m in ("none", "rc") for s in range(3)))) in readme
     assert sum(passed["rc", s] < passed["none", s] for s in range(3)) == 2
 
-    switches = {(task, int(row["seed"])): int(row["t_switch"])
-                for task in ("reacher-easy", "reacher-hard")
-                for row, _ in windows(metrics(task), 50_000).values() if row["curriculum"] == "rc"}
-    assert [switches["reacher-easy", s] for s in range(3)] == [461_000, 276_000, 337_000]
-    assert [switches["reacher-hard", s] for s in range(3)] == [-1, 490_000, 387_000]
+    switches = {task: _switches(metrics(task)) for task in ("reacher-easy", "reacher-hard")}
+    assert [switches["reacher-easy"][s] for s in range(3)] == [461_000, 276_000, 337_000]
+    assert [switches["reacher-hard"][s] for s in range(3)] == [-1, 490_000, 387_000]
     assert "two of its switches came late (461k, 337k)" in project
 
     hard = _last_window(metrics("reacher-hard"), "r_base")
@@ -543,10 +557,10 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
     ahead = [s for s in range(3) if float(score["rc", s]) > float(score["none", s])]
     assert ahead == [0, 2] and "scores above TD3 in two seed pairs of three" in project
 
-    excess = [(c.largest_excess()[0], c.curriculum, c.seed, c.largest_excess()[1])
+    excess = [(*c.largest_excess(), c.curriculum, c.seed)
               for task in ("reacher-easy", "reacher-hard")
               for c in soft_bound.critics(os.path.join(folder, task))]
-    top, mode, seed, chunk = max(excess)
+    top, chunk, mode, seed = max(excess)
     assert (mode, seed) == ("rc", 2) and top < 0
     assert f"reacher-easy RC-TD3 seed 2, {-top:.1f} below it at chunk {chunk}" in readme
 
@@ -569,16 +583,11 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
     assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
         *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
     assert all(float(score["rc", s]) < float(score["none", s]) for s in range(3))
-    switches = {int(row["seed"]): int(row["t_switch"])
-                for row, _ in windows(metrics, 50_000).values() if row["curriculum"] == "rc"}
+    switches = _switches(metrics)
     assert [switches[s] for s in range(3)] == [-1, 134_000, -1]
 
-    def seed1(key):
-        (means,) = [m for row, m in windows(metrics, 10_000, key).values()
-                    if row["curriculum"] == "none" and row["seed"] == "1"]
-        return means
-
-    r_aux, q = seed1("r_aux"), seed1("q_mean")
+    r_aux, q = (_means(metrics, 10_000, key, curriculum="none", seed="1")
+                for key in ("r_aux", "q_mean"))
     held = r_aux[1:13]  # 10k-130k
     assert f"r_aux held at {max(held):.2f} to {min(held):.2f} per 10k window from 10k to 130k" \
         in readme
@@ -600,27 +609,21 @@ def test_the_pullcube_sac_tau_probe_is_its_metrics():
     0.995 run, equals the committed SAC baseline (trained beside RC-SAC) in
     every logged column of its 160 chunks, and the onsets and windows its
     README and the project README give are its metrics."""
-    path = os.path.join(DIAGNOSTICS, "pullcube_sac_tau_cpu.csv.gz")
-    with open_metrics(path) as f:
-        probe = list(csv.DictReader(f))
-    folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeMO-v1-200k-1seed")
-    with open_metrics(os.path.join(folder, "metrics.csv")) as f:
-        committed = [r for r in csv.DictReader(f) if r["curriculum"] == "none"]
-    at = {tau: [r for r in probe if r["tau"] == tau] for tau in ("0.99", "0.995")}
-    assert len(at["0.99"]) == len(at["0.995"]) == 160
-    _assert_same_run(at["0.99"], committed, {"r_base", "r_aux", "q_mean", "critic_loss"})
+    folder = "cpu-2026-12-24-PullCubeMO-v1-200k-1seed"
+    path, at = _tau_probe("pullcube_sac_tau_cpu", folder, "none", 160,
+                          {"r_base", "r_aux", "q_mean", "critic_loss"})
+    assert len(at["0.995"]) == 160
 
     onset = {tau: next(int(r["chunk"]) for r in rows
                        if int(r["chunk"]) > 60 and float(r["r_aux"]) < -1.2)
              for tau, rows in at.items()}
     assert onset == {"0.99": 125, "0.995": 157}
-    readme = _text(os.path.join(folder, "README.md"))
+    readme = _text(os.path.join(RESULTS, folder, "README.md"))
     assert "was chunk 125 at tau 0.99 and chunk 157 at 0.995" in readme
     assert "but at 157k where at 0.99 it did at 125k" in _text(os.path.join(REPO, "README.md"))
 
     def per_10k(tau, key):
-        (means,) = [m for row, m in windows(path, 10_000, key).values() if row["tau"] == tau]
-        return [f"{m:.3f}" for m in means]
+        return [f"{m:.3f}" for m in _means(path, 10_000, key, tau=tau)]
 
     fast, slow = per_10k("0.99", "r_w_target"), per_10k("0.995", "r_w_target")
     held = sorted(fast[6:11], key=float)
