@@ -475,9 +475,8 @@ def test_the_pullcube_three_seed_runs_are_the_metrics():
         *(success[m, s] for m in ("rc", "none") for s in range(3)))) in readme
     learned = sorted(s for s in range(3) if float(success["rc", s]) > 0.1)
     assert learned == [1, 2] and all(float(success["none", s]) < 0.01 for s in range(3))
-    assert (f"two seeds (success in the last 1,000 episodes {success['rc', 1]} and "
-            f"{success['rc', 2]}, one of them still in phase 0) and SAC in none (at most "
-            f"{max((success['none', s] for s in range(3)), key=float)})") in project
+    assert (f"RC-SAC in two seeds ({success['rc', 1]} and {success['rc', 2]}) and SAC in none "
+            f"(at most {max((success['none', s] for s in range(3)), key=float)})") in project
     assert "({} / {}, {} / {}, {} / {}, RC-SAC / SAC)".format(
         *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
     critics = {(c.curriculum, c.seed): c for c in soft_bound.critics(folder)}
@@ -577,9 +576,9 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
         *(success[m, s] for m in ("rc", "none") for s in range(3)))) in readme
     assert [s for s in range(3) if float(success["rc", s]) > 0.5] == [0, 2]
     assert [s for s in range(3) if float(success["none", s]) > 0.5] == [0]
-    assert (f"(success {success['rc', 0]} and {success['rc', 2]} in the last 1,000 episodes, "
-            f"both never switched) and TD3 in one ({success['none', 0]}; the others "
-            f"{success['none', 1]} and {success['none', 2]})") in project
+    assert (f"RC-TD3 in two ({success['rc', 0]} and {success['rc', 2]}) and TD3 in one "
+            f"({success['none', 0]}; the others {success['none', 1]} and {success['none', 2]})"
+            ) in project
     assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
         *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
     assert all(float(score["rc", s]) < float(score["none", s]) for s in range(3))
@@ -602,6 +601,63 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
     assert nearest.seed == 2 and excess < 0
     assert f"RC-TD3 seed 2's phase 0, {-excess:.1f} below it at chunk {chunk}" in readme
     assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)})" in project
+
+
+# The program behind each ManiSkill3 row of the project README: three seeds where run.
+MANISKILL_CELLS = {
+    ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
+    ("PullCubeToolMO-v1", "TD3"): "cpu-2026-12-24-PullCubeToolMO-v1-td3-200k-1seed",
+    ("PullCubeMO-v1", "SAC"): "cpu-2026-12-24-PullCubeMO-v1-200k-3seed",
+    ("PullCubeMO-v1", "TD3"): "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed",
+    ("PickCubeMO-v1", "SAC"): "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
+    ("PickCubeMO-v1", "TD3"): "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
+    ("LiftPegUprightMO-v1", "SAC"): "cpu-2026-12-24-LiftPegUprightMO-v1-200k-1seed",
+    ("LiftPegUprightMO-v1", "TD3"): "cpu-2026-12-24-LiftPegUprightMO-v1-td3-200k-1seed",
+}
+
+
+def _cell_metrics(task: str, algo: str) -> str:
+    folder = os.path.join(RESULTS, MANISKILL_CELLS[task, algo])
+    return next(os.path.join(folder, f) for f in ("metrics.csv.gz", "metrics.csv")
+                if os.path.exists(os.path.join(folder, f)))
+
+
+def test_the_maniskill_table_is_the_metrics():
+    """The project README's ManiSkill3 table and its lead: every curriculum run
+    below its baseline's r_w_target in each seed pair, with w at most 0.12 at
+    200k; the switches; and the rows' seed counts are the programs'."""
+    project = _text(os.path.join(REPO, "README.md"))
+    final_w, switches = [], {}
+    for task, algo in MANISKILL_CELLS:
+        path = _cell_metrics(task, algo)
+        score = _last_window(path, "r_w_target")
+        seeds = sorted({s for _, s in score})
+        assert all(float(score["rc", s]) < float(score["none", s]) for s in seeds), (task, algo)
+        final_w += [float(row["w"]) for row, _ in windows(path, 50_000).values()
+                    if row["curriculum"] == "rc"]
+        switches[task, algo] = ", ".join(f"{t // 1000}k" if t >= 0 else "never"
+                                         for t in _switches(path).values())
+        assert f"| {task} (0.25) | {algo} | 200k, {len(seeds)}, CPU |" in project
+    assert max(final_w) == pytest.approx(0.12, abs=0.005)
+    assert "(w at most 0.12 of the target 0.25)" in project
+    for task in MANISKILL:
+        if task == "LiftPegUprightMO-v1":  # its row says "never" for both
+            assert {switches[task, a] for a in ("SAC", "TD3")} <= {"never", "never, never, never"}
+            continue
+        assert f" | RC-SAC {switches[task, 'SAC']}; RC-TD3 {switches[task, 'TD3']} |" in project
+    success = [float(v) for a in ("SAC", "TD3")
+               for v in _last_window(_cell_metrics("PickCubeMO-v1", a), "success_rate").values()]
+    assert max(success) == 0.001
+    base = {a: _last_window(_cell_metrics("PickCubeMO-v1", a), "r_base") for a in ("SAC", "TD3")}
+    assert (f"(0.260 over the last 50k; SAC {base['SAC']['none', 0]}, RC-SAC "
+            f"{base['SAC']['rc', 0]}, TD3 {base['TD3']['none', 0]})") in project
+    assert base["TD3"]["rc", 0] == "0.260"
+    one = {a: _last_window(os.path.join(RESULTS, f"cpu-2026-12-24-PullCubeMO-v1{x}-200k-1seed",
+                                        "metrics.csv"), "success_rate")
+           for a, x in (("SAC", ""), ("TD3", "-td3"))}
+    assert ("success {:.1f} % for RC-SAC, {:.1f} % for TD3 and {:.1f} % for RC-TD3".format(
+        *(100 * float(one[a][m, 0]) for a, m in (("SAC", "rc"), ("TD3", "none"), ("TD3", "rc"))))
+        ) in project
 
 
 def test_the_pullcube_sac_tau_probe_is_its_metrics():
