@@ -20,6 +20,8 @@ from experiments.paper.summarize import open_metrics, windows
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, "experiments", "paper", "results")
 DIAGNOSTICS = os.path.join(REPO, "experiments", "diagnostics", "results")
+# What the results say, task by task: the prose the project README points to.
+FINDINGS = os.path.join(RESULTS, "README.md")
 FOLDERS = sorted(d for d in os.listdir(RESULTS)
                  if os.path.exists(os.path.join(RESULTS, d, "report.md")))
 
@@ -235,16 +237,16 @@ def test_the_maniskill_phase_0_overestimate_is_the_metrics(tmp_path):
     """Each ManiSkill3 RC-SAC run's largest phase-0 excess over the soft-value
     bound (``experiments.paper.soft_bound``), the RC-TD3 runs' nearest approach
     to theirs, and the PickCubeMO-v1 probe's at tau 0.995, are the numbers the
-    project README and the folders' READMEs give."""
+    findings and the folders' READMEs give."""
     excess = {}
     for task in MANISKILL:
         folder = os.path.join(RESULTS, f"cpu-2026-12-24-{task}-200k-1seed")
         (rc,) = [c for c in soft_bound.critics(folder) if c.curriculum == "rc"]
         excess[task] = rc.largest_excess(phase0=True)
-    project = _text(os.path.join(REPO, "README.md"))
+    findings = _text(FINDINGS)
     assert ("by {:.0f} on PickCubeMO-v1, {:.0f} on LiftPegUprightMO-v1, {:.0f} on "
             "PullCubeMO-v1 and {:.0f} on PullCubeToolMO-v1".format(
-                *(excess[t][0] for t in MANISKILL))) in project
+                *(excess[t][0] for t in MANISKILL))) in findings
     folder = {t: _text(os.path.join(RESULTS, f"cpu-2026-12-24-{t}-200k-1seed", "README.md"))
               for t in MANISKILL}
     assert "{:.1f} at chunk {}".format(*excess["PickCubeMO-v1"]) in folder["PickCubeMO-v1"]
@@ -258,13 +260,13 @@ def test_the_maniskill_phase_0_overestimate_is_the_metrics(tmp_path):
     td3 = [c.largest_excess(phase0=True)[0] for task in MANISKILL for c in soft_bound.critics(
         os.path.join(RESULTS, f"cpu-2026-12-24-{task}-td3-200k-1seed")) if c.curriculum == "rc"]
     assert len(td3) == 4
-    assert f"critics stayed at least {-max(td3):.0f} under theirs" in project
+    assert f"critics stayed at least {-max(td3):.0f} under theirs" in findings
     probe = {c.swept["tau"]: c for c in
              soft_bound.critics(_probe("pickcube_rc_sac_tau_cpu", tmp_path))}
     late, chunk = probe[0.995].largest_excess(phase0=True)
     assert chunk == 95
     assert f"stood {late:.1f} above the soft-value bound" in folder["PickCubeMO-v1"]
-    assert f"rose {late:.1f} above it by 95k" in project
+    assert f"rose {late:.1f} above it by 95k" in findings
 
 
 def test_five_maniskill_baselines_lose_their_early_action_gains():
@@ -288,11 +290,11 @@ def test_five_maniskill_baselines_lose_their_early_action_gains():
                              "TD3 LiftPegUprightMO-v1", "TD3 PickCubeMO-v1",
                              "TD3 PullCubeToolMO-v1"]
     best, worst, rise = zip(*found.values())
-    project = _text(os.path.join(REPO, "README.md"))
+    findings = _text(FINDINGS)
     assert (f"(best 20k window of r_aux {max(best):.1f} to {min(best):.1f}) and lost part of "
             f"that after it (worst window {max(worst):.1f} to {min(worst):.1f}) while their "
-            f"critic loss rose {min(rise):.0f}-{max(rise):.0f}x") in project
-    assert f"gave up as much r_aux ({kept['TD3 PullCubeMO-v1'][1]:.2f})" in project
+            f"critic loss rose {min(rise):.0f}-{max(rise):.0f}x") in findings
+    assert f"gave up as much r_aux ({kept['TD3 PullCubeMO-v1'][1]:.2f})" in findings
 
 
 def test_no_dm_control_phase_0_sac_critic_exceeds_the_soft_value_bound():
@@ -372,7 +374,7 @@ def _last_window(path: str, key: str, window: int = 50_000) -> dict:
 
 
 def test_the_pullcubetool_three_seed_critics_are_the_metrics():
-    """The PullCubeToolMO-v1 three-seed README and the project README: each
+    """The PullCubeToolMO-v1 three-seed README and the findings: each
     RC-SAC phase-0 critic's overestimate, and no late divergence as in the
     one-seed program (mean Q 325.5 at 200k)."""
     three = soft_bound.critics(os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed"))
@@ -388,7 +390,7 @@ def test_the_pullcubetool_three_seed_critics_are_the_metrics():
     assert f"mean Q after 100k is {min(late):.1f}-{max(late):.1f}" in folder
     assert f"at most {max(c.largest_q_after(100_000) for c in sac):.1f} for the SAC" in folder
     assert f"stayed at least {int(-max(c.largest_excess()[0] for c in sac))} under it" in folder
-    assert f"(mean Q at most {max(late):.0f} after 100k)" in _text(os.path.join(REPO, "README.md"))
+    assert f"(mean Q at most {max(late):.0f} after 100k)" in _text(FINDINGS)
     (one,) = [c for c in soft_bound.critics(os.path.join(
         RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-1seed")) if c.curriculum == "rc"]
     assert one.peak() == (pytest.approx(325.5, abs=0.05), 200)
@@ -396,7 +398,7 @@ def test_the_pullcubetool_three_seed_critics_are_the_metrics():
 
 def test_the_pullcubetool_three_seed_pairs_are_the_metrics():
     """The per-seed r_w_target (last 50k) that the three-seed README and the
-    project README's ManiSkill3 bullet give, SAC and RC-SAC by seed."""
+    findings' ManiSkill3 bullet give, SAC and RC-SAC by seed."""
     folder = os.path.join(RESULTS, "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed")
     last = _last_window(os.path.join(folder, "metrics.csv.gz"), "r_w_target")
     readme = _text(os.path.join(folder, "README.md"))
@@ -404,9 +406,9 @@ def test_the_pullcubetool_three_seed_pairs_are_the_metrics():
     assert f"Its {last['none', 2]} sets the cell's std" in readme
     assert ("({} / {}, {} / {}, {} / {})".format(
         *(last[mode, s] for s in range(3) for mode in ("rc", "none")))) in readme
-    project = _text(os.path.join(REPO, "README.md"))
-    assert f"({last['none', 0]} and {last['none', 1]} against 0.00 ± 0.00)" in project
-    assert f"after 100k ({last['none', 2]})" in project
+    findings = _text(FINDINGS)
+    assert f"({last['none', 0]} and {last['none', 1]} against 0.00 ± 0.00)" in findings
+    assert f"after 100k ({last['none', 2]})" in findings
 
 
 def _first_pass(path: str, threshold: float = 0.9, chunks: int = 10, chunk_steps: int = 1000):
@@ -423,11 +425,11 @@ def _first_pass(path: str, threshold: float = 0.9, chunks: int = 10, chunk_steps
 
 def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
     """The per-seed numbers the H200 ball_in_cup-catch / fish-upright README
-    and the project README's bullets give: r_w_target pairs, r_base by seed,
+    and the findings' bullets give: r_w_target pairs, r_base by seed,
     and when each run's r_base first held 0.9."""
     folder = os.path.join(RESULTS, "h200-2026-12-24-ball_in_cup-fish-upright-sac-500k-3seed")
     readme = _text(os.path.join(folder, "README.md"))
-    project = _text(os.path.join(REPO, "README.md"))
+    findings = _text(FINDINGS)
 
     def last(task, key):
         return _last_window(os.path.join(folder, task, "metrics.csv.gz"), key)
@@ -442,13 +444,13 @@ def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
     base = last("fish-upright", "r_base")
     rc, sac = ("{}, {} and {}".format(*(base[m, s] for s in range(3))) for m in ("rc", "none"))
     assert f"with r_base {rc} against SAC's {sac}." in readme
-    assert f"r_base over the last 50k {rc} against {sac})" in project
+    assert f"r_base over the last 50k {rc} against {sac})" in findings
     passed = _first_pass(os.path.join(folder, "ball_in_cup-catch", "metrics.csv.gz"))
     assert ("first passed 0.9 at {}k, {}k and {}k for SAC and at {}k, {}k and {}k".format(
         *(passed[m, s] // 1000 for m in ("none", "rc") for s in range(3)))) in readme
     earlier = sum(passed["none", s] < passed["rc", s] for s in range(3))
     assert earlier == 2
-    assert "SAC learned the catch before RC-SAC in two seed pairs of three" in project
+    assert "SAC learned the catch before RC-SAC in two seed pairs of three" in findings
     fish_passed = _first_pass(os.path.join(folder, "fish-upright", "metrics.csv.gz"))
     assert all(fish_passed["none", s] is None for s in range(3))
     assert [fish_passed["rc", s] for s in (0, 2)] == [363_000, 398_000]
@@ -458,17 +460,17 @@ def test_the_ball_in_cup_and_fish_upright_three_seed_pairs_are_the_metrics():
 
 def _program_folder(name: str):
     """A one-program results folder: its path, its metrics, its README and
-    the project README (both folded to single spaces)."""
+    the findings (``FINDINGS``; both folded to single spaces)."""
     folder = os.path.join(RESULTS, name)
     return (folder, os.path.join(folder, "metrics.csv.gz"),
-            _text(os.path.join(folder, "README.md")), _text(os.path.join(REPO, "README.md")))
+            _text(os.path.join(folder, "README.md")), _text(FINDINGS))
 
 
 def test_the_pullcube_three_seed_runs_are_the_metrics():
-    """The PullCubeMO-v1 three-seed README and the project README's bullet:
+    """The PullCubeMO-v1 three-seed README and the findings' bullet:
     per-seed success and r_w_target pairs, SAC seed 0's critic divergence and
     the RC-SAC phase-0 overestimates, from its metrics."""
-    folder, metrics, readme, project = _program_folder("cpu-2026-12-24-PullCubeMO-v1-200k-3seed")
+    folder, metrics, readme, findings = _program_folder("cpu-2026-12-24-PullCubeMO-v1-200k-3seed")
 
     success, score = _last_window(metrics, "success_rate"), _last_window(metrics, "r_w_target")
     assert ("RC-SAC {}, {} and {} (seeds 0-2), SAC {}, {} and {}".format(
@@ -476,7 +478,7 @@ def test_the_pullcube_three_seed_runs_are_the_metrics():
     learned = sorted(s for s in range(3) if float(success["rc", s]) > 0.1)
     assert learned == [1, 2] and all(float(success["none", s]) < 0.01 for s in range(3))
     assert (f"RC-SAC in two seeds ({success['rc', 1]} and {success['rc', 2]}) and SAC in none "
-            f"(at most {max((success['none', s] for s in range(3)), key=float)})") in project
+            f"(at most {max((success['none', s] for s in range(3)), key=float)})") in findings
     assert "({} / {}, {} / {}, {} / {}, RC-SAC / SAC)".format(
         *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
     critics = {(c.curriculum, c.seed): c for c in soft_bound.critics(folder)}
@@ -484,7 +486,7 @@ def test_the_pullcube_three_seed_runs_are_the_metrics():
     excess, at = critics["none", 0].largest_excess()
     assert (f"to {peak:.1f} at chunk {chunk}, {excess:.1f} above the soft-value bound at "
             f"chunk {at}") in readme
-    assert f"(mean Q {peak:.0f} at chunk {chunk}, {excess:.0f} above its bound)" in project
+    assert f"(mean Q {peak:.0f} at chunk {chunk}, {excess:.0f} above its bound)" in findings
     over = [critics["rc", s].largest_excess(phase0=True) for s in range(3)]
     assert "{:.1f}, {:.1f} and {:.1f} above the soft-value bound (chunks {}, {}, {})".format(
         *(e for e, _ in over), *(k for _, k in over)) in readme
@@ -516,12 +518,12 @@ def test_the_pickcube_td3_tau_probe_is_its_metrics():
 
 
 def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
-    """The H200 reacher TD3 README and the project README's bullets: per-seed
+    """The H200 reacher TD3 README and the findings' bullets: per-seed
     pairs, when r_base first held 0.9, reacher-hard's reached episodes, the
     switches, and the critics' closest approach to their bound."""
     folder = os.path.join(RESULTS, "h200-2026-12-24-reacher-td3-500k-3seed")
     readme = _text(os.path.join(folder, "README.md"))
-    project = _text(os.path.join(REPO, "README.md"))
+    findings = _text(FINDINGS)
 
     def metrics(task):
         return os.path.join(folder, task, "metrics.csv.gz")
@@ -540,7 +542,7 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
     switches = {task: _switches(metrics(task)) for task in ("reacher-easy", "reacher-hard")}
     assert [switches["reacher-easy"][s] for s in range(3)] == [461_000, 276_000, 337_000]
     assert [switches["reacher-hard"][s] for s in range(3)] == [-1, 490_000, 387_000]
-    assert "two of its switches came late (461k, 337k)" in project
+    assert "two of its switches came late (461k, 337k)" in findings
 
     hard = _last_window(metrics("reacher-hard"), "r_base")
     assert "0.715, 0.693 and 0.811 against TD3's 0.109, 0.402 and 0.251" in readme
@@ -554,7 +556,7 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
         *(reached[m, s] for m in ("rc", "none") for s in range(3)))) in readme
     score = _last_window(metrics("reacher-hard"), "r_w_target")
     ahead = [s for s in range(3) if float(score["rc", s]) > float(score["none", s])]
-    assert ahead == [0, 2] and "scores above TD3 in two seed pairs of three" in project
+    assert ahead == [0, 2] and "scores above TD3 in two seed pairs of three" in findings
 
     excess = [(*c.largest_excess(), c.curriculum, c.seed)
               for task in ("reacher-easy", "reacher-hard")
@@ -565,10 +567,10 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
 
 
 def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
-    """The PullCubeMO-v1 TD3 three-seed README and the project README's
+    """The PullCubeMO-v1 TD3 three-seed README and the findings'
     bullet: per-seed success and r_w_target, the switches, TD3 seed 1's late
     loss and the critics' nearest approach to their bound."""
-    folder, metrics, readme, project = _program_folder(
+    folder, metrics, readme, findings = _program_folder(
         "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed")
 
     success, score = _last_window(metrics, "success_rate"), _last_window(metrics, "r_w_target")
@@ -578,7 +580,7 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
     assert [s for s in range(3) if float(success["none", s]) > 0.5] == [0]
     assert (f"RC-TD3 in two ({success['rc', 0]} and {success['rc', 2]}) and TD3 in one "
             f"({success['none', 0]}; the others {success['none', 1]} and {success['none', 2]})"
-            ) in project
+            ) in findings
     assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
         *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
     assert all(float(score["rc", s]) < float(score["none", s]) for s in range(3))
@@ -592,7 +594,7 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
         in readme
     assert f"then fell to {r_aux[13]:.3f} and {r_aux[14]:.3f} over 130k-150k" in readme
     assert f"mean Q rose from {q[12]:.1f} (120k-130k) to {q[16]:.1f} (160k-170k)" in readme
-    assert f"as its mean Q rose from {q[12]:.0f} to {q[16]:.0f}" in project
+    assert f"as its mean Q rose from {q[12]:.0f} to {q[16]:.0f}" in findings
 
     critics = soft_bound.critics(folder)
     excess, chunk = max(c.largest_excess(phase0=True) for c in critics if c.curriculum == "rc")
@@ -600,10 +602,10 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
                   and c.largest_excess(phase0=True) == (excess, chunk)]
     assert nearest.seed == 2 and excess < 0
     assert f"RC-TD3 seed 2's phase 0, {-excess:.1f} below it at chunk {chunk}" in readme
-    assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)})" in project
+    assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)})" in findings
 
 
-# The program behind each ManiSkill3 row of the project README: three seeds where run.
+# The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
     ("PullCubeToolMO-v1", "TD3"): "cpu-2026-12-24-PullCubeToolMO-v1-td3-200k-1seed",
@@ -623,10 +625,10 @@ def _cell_metrics(task: str, algo: str) -> str:
 
 
 def test_the_maniskill_table_is_the_metrics():
-    """The project README's ManiSkill3 table and its lead: every curriculum run
+    """The findings' ManiSkill3 table and its lead: every curriculum run
     below its baseline's r_w_target in each seed pair, with w at most 0.12 at
     200k; the switches; and the rows' seed counts are the programs'."""
-    project = _text(os.path.join(REPO, "README.md"))
+    findings, readme = _text(FINDINGS), _text(os.path.join(REPO, "README.md"))
     final_w, switches = [], {}
     for task, algo in MANISKILL_CELLS:
         path = _cell_metrics(task, algo)
@@ -637,34 +639,35 @@ def test_the_maniskill_table_is_the_metrics():
                     if row["curriculum"] == "rc"]
         switches[task, algo] = ", ".join(f"{t // 1000}k" if t >= 0 else "never"
                                          for t in _switches(path).values())
-        assert f"| {task} (0.25) | {algo} | 200k, {len(seeds)}, CPU |" in project
+        assert f"| {task} (0.25) | {algo} | 200k, {len(seeds)}, CPU |" in readme
     assert max(final_w) == pytest.approx(0.12, abs=0.005)
-    assert "(w at most 0.12 of the target 0.25)" in project
+    assert "(w at most 0.12 of the target 0.25)" in findings
+    assert "with w at most 0.12 of the 0.25 target" in readme
     for task in MANISKILL:
         if task == "LiftPegUprightMO-v1":  # its row says "never" for both
             assert {switches[task, a] for a in ("SAC", "TD3")} <= {"never", "never, never, never"}
             continue
-        assert f" | RC-SAC {switches[task, 'SAC']}; RC-TD3 {switches[task, 'TD3']} |" in project
+        assert f" | RC-SAC {switches[task, 'SAC']}; RC-TD3 {switches[task, 'TD3']} |" in findings
     success = [float(v) for a in ("SAC", "TD3")
                for v in _last_window(_cell_metrics("PickCubeMO-v1", a), "success_rate").values()]
     assert max(success) == 0.001
     base = {a: _last_window(_cell_metrics("PickCubeMO-v1", a), "r_base") for a in ("SAC", "TD3")}
     assert (f"(0.260 over the last 50k; SAC {base['SAC']['none', 0]}, RC-SAC "
-            f"{base['SAC']['rc', 0]}, TD3 {base['TD3']['none', 0]})") in project
+            f"{base['SAC']['rc', 0]}, TD3 {base['TD3']['none', 0]})") in findings
     assert base["TD3"]["rc", 0] == "0.260"
     one = {a: _last_window(os.path.join(RESULTS, f"cpu-2026-12-24-PullCubeMO-v1{x}-200k-1seed",
                                         "metrics.csv"), "success_rate")
            for a, x in (("SAC", ""), ("TD3", "-td3"))}
     assert ("success {:.1f} % for RC-SAC, {:.1f} % for TD3 and {:.1f} % for RC-TD3".format(
         *(100 * float(one[a][m, 0]) for a, m in (("SAC", "rc"), ("TD3", "none"), ("TD3", "rc"))))
-        ) in project
+        ) in findings
 
 
 def test_the_pullcube_sac_tau_probe_is_its_metrics():
     """The PullCubeMO-v1 SAC probe: its tau 0.99 run, trained beside a tau
     0.995 run, equals the committed SAC baseline (trained beside RC-SAC) in
     every logged column of its 160 chunks, and the onsets and windows its
-    README and the project README give are its metrics."""
+    README and the findings give are its metrics."""
     folder = "cpu-2026-12-24-PullCubeMO-v1-200k-1seed"
     path, at = _tau_probe("pullcube_sac_tau_cpu", folder, "none", 160,
                           {"r_base", "r_aux", "q_mean", "critic_loss"})
@@ -676,7 +679,7 @@ def test_the_pullcube_sac_tau_probe_is_its_metrics():
     assert onset == {"0.99": 125, "0.995": 157}
     readme = _text(os.path.join(RESULTS, folder, "README.md"))
     assert "was chunk 125 at tau 0.99 and chunk 157 at 0.995" in readme
-    assert "but at 157k where at 0.99 it did at 125k" in _text(os.path.join(REPO, "README.md"))
+    assert "but at 157k where at 0.99 it did at 125k" in _text(FINDINGS)
 
     def per_10k(tau, key):
         return [f"{m:.3f}" for m in _means(path, 10_000, key, tau=tau)]
