@@ -663,6 +663,42 @@ def test_the_maniskill_table_is_the_metrics():
         ) in findings
 
 
+def _task_metrics(folder: str, task: str) -> str:
+    return os.path.join(RESULTS, folder, task, "metrics.csv.gz")
+
+
+def test_the_readme_summary_of_the_findings_is_the_metrics():
+    """The project README's short list of what the results show: RC-SAC above
+    SAC in all 9 seed pairs of the paper's three strongest tasks and RC-TD3
+    above TD3 on finger-spin; the curriculum ahead where its phase 0 learned
+    first; and RC-SAC never switching on pendulum-swingup, finger-turn and
+    fish-swim."""
+    readme = _text(os.path.join(REPO, "README.md"))
+    for algo, tasks in (("sac", ("finger-spin", "cheetah-run", "walker-run")),
+                        ("td3", ("finger-spin",))):
+        for task in tasks:
+            score = _last_window(_task_metrics(f"h100-2026-12-22-dmc-{algo}-500k-3seed", task),
+                                 "r_w_target")
+            assert all(float(score["rc", s]) > float(score["none", s]) for s in range(3)), task
+    assert "RC-SAC beats SAC in each of the 9 seed pairs; RC-TD3 beats TD3 on finger-spin" \
+        in readme
+    for folder, task in (("h200-2026-12-24-reacher-sac-500k-3seed", "reacher-hard"),
+                         ("h200-2026-12-24-reacher-td3-500k-3seed", "reacher-hard"),
+                         ("h200-2026-12-24-ball_in_cup-fish-upright-sac-500k-3seed",
+                          "fish-upright")):
+        score = _last_window(_task_metrics(folder, task), "r_w_target")
+        rc, base = (np.mean([float(score[m, s]) for s in range(3)]) for m in ("rc", "none"))
+        assert rc > base, folder
+    assert ("(reacher-hard with SAC and TD3, fish-upright with SAC), the curriculum scores "
+            "higher") in readme
+    for folder, task in (("h200-2026-12-23-pendulum-swingup-sac-500k-3seed", "pendulum-swingup"),
+                         ("h100-2026-12-23-finger-turn-sac-500k-3seed", "finger-turn-easy"),
+                         ("h100-2026-12-23-finger-turn-sac-500k-3seed", "finger-turn-hard"),
+                         ("h200-2026-12-24-fish-swim-sac-500k-3seed", "fish-swim")):
+        assert set(_switches(_task_metrics(folder, task)).values()) == {-1}, task
+    assert "(never for RC-SAC on pendulum-swingup, finger-turn and fish-swim)" in readme
+
+
 def test_the_pullcube_sac_tau_probe_is_its_metrics():
     """The PullCubeMO-v1 SAC probe: its tau 0.99 run, trained beside a tau
     0.995 run, equals the committed SAC baseline (trained beside RC-SAC) in
