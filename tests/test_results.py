@@ -605,6 +605,42 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
     assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)})" in findings
 
 
+def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
+    """The LiftPegUprightMO-v1 TD3 three-seed README: no run above the
+    prefill's r_base, no switch, the per-seed r_w_target and r_aux, each TD3
+    seed's early cut and later loss, and the critics' nearest approach."""
+    folder, metrics, readme, findings = _program_folder(
+        "cpu-2026-12-24-LiftPegUprightMO-v1-td3-200k-3seed")
+    prefill = [m[0] for _, m in windows(metrics, 10_000, "r_base").values()]
+    assert f"{min(prefill):.3f}-{max(prefill):.3f} in every run" in readme
+    top = max(max(m[10:]) for _, m in windows(metrics, 1000, "r_base").values())
+    assert f"no later chunk of any run exceeded {top:.3f}" in readme and top < 1.5 * min(prefill)
+    assert set(_switches(metrics).values()) == {-1}
+
+    score, aux = _last_window(metrics, "r_w_target"), _last_window(metrics, "r_aux")
+    assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
+        *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
+    assert "(r_aux {}, {}, {})".format(*(aux["rc", s] for s in range(3))) in readme
+    r_aux, loss = ({int(row["seed"]): m for row, m in windows(metrics, 20_000, key).values()
+                    if row["curriculum"] == "none"} for key in ("r_aux", "critic_loss"))
+    assert "r_aux {:.3f}, {:.3f} and {:.3f} over 20k-40k (seeds 0-2)".format(
+        *(r_aux[s][1] for s in range(3))) in readme
+    assert [int(np.argmin(r_aux[s][2:])) + 2 for s in range(3)] == [9, 4, 7]
+    assert ("after that at worst {:.3f} (seed 0, 180k-200k), {:.3f} (seed 1, 80k-100k) and "
+            "{:.3f}").format(*(min(r_aux[s][2:]) for s in range(3))) in readme
+    assert f"to {max(loss[0][1:]):.3f} and {max(loss[1][1:]):.3f} per 20k window" in readme
+    assert f"critic loss at most {max(loss[2][1:]):.3f}" in readme
+
+    critics = soft_bound.critics(folder)
+    excess, chunk = max(c.largest_excess() for c in critics)
+    (nearest,) = [c for c in critics if c.largest_excess() == (excess, chunk)]
+    assert (nearest.curriculum, nearest.seed) == ("none", 1) and excess < 0
+    assert f"TD3 seed 1, {-excess:.1f} below it at chunk {chunk}" in readme
+    rc = max(c.largest_excess(phase0=True)[0] for c in critics if c.curriculum == "rc")
+    assert f"at least {-rc:.1f} under it" in readme
+    assert "LiftPegUprightMO-v1, one for the other four cells" in findings
+
+
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
@@ -614,7 +650,7 @@ MANISKILL_CELLS = {
     ("PickCubeMO-v1", "SAC"): "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
     ("PickCubeMO-v1", "TD3"): "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
     ("LiftPegUprightMO-v1", "SAC"): "cpu-2026-12-24-LiftPegUprightMO-v1-200k-1seed",
-    ("LiftPegUprightMO-v1", "TD3"): "cpu-2026-12-24-LiftPegUprightMO-v1-td3-200k-1seed",
+    ("LiftPegUprightMO-v1", "TD3"): "cpu-2026-12-24-LiftPegUprightMO-v1-td3-200k-3seed",
 }
 
 
