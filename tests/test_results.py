@@ -621,8 +621,8 @@ def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
     assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
         *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
     assert "(r_aux {}, {}, {})".format(*(aux["rc", s] for s in range(3))) in readme
-    r_aux, loss = ({int(row["seed"]): m for row, m in windows(metrics, 20_000, key).values()
-                    if row["curriculum"] == "none"} for key in ("r_aux", "critic_loss"))
+    r_aux, loss = ({s: _means(metrics, 20_000, key, curriculum="none", seed=str(s))
+                    for s in range(3)} for key in ("r_aux", "critic_loss"))
     assert "r_aux {:.3f}, {:.3f} and {:.3f} over 20k-40k (seeds 0-2)".format(
         *(r_aux[s][1] for s in range(3))) in readme
     assert [int(np.argmin(r_aux[s][2:])) + 2 for s in range(3)] == [9, 4, 7]
@@ -655,9 +655,8 @@ MANISKILL_CELLS = {
 
 
 def _cell_metrics(task: str, algo: str) -> str:
-    folder = os.path.join(RESULTS, MANISKILL_CELLS[task, algo])
-    return next(os.path.join(folder, f) for f in ("metrics.csv.gz", "metrics.csv")
-                if os.path.exists(os.path.join(folder, f)))
+    ((*_, metrics),) = _programs(MANISKILL_CELLS[task, algo])
+    return metrics
 
 
 def test_the_maniskill_table_is_the_metrics():
