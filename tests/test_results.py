@@ -373,6 +373,12 @@ def _last_window(path: str, key: str, window: int = 50_000) -> dict:
             for row, means in windows(path, window, key).values()}
 
 
+def _pairs(last: dict) -> str:
+    """Seeds 0-2 of a ``_last_window`` as the READMEs list them:
+    "curriculum / baseline, ..."."""
+    return ", ".join(f"{last['rc', s]} / {last['none', s]}" for s in range(3))
+
+
 def test_the_pullcubetool_three_seed_critics_are_the_metrics():
     """The PullCubeToolMO-v1 three-seed README and the findings: each
     RC-SAC phase-0 critic's overestimate, and no late divergence as in the
@@ -404,8 +410,7 @@ def test_the_pullcubetool_three_seed_pairs_are_the_metrics():
     readme = _text(os.path.join(folder, "README.md"))
     assert f"{last['none', 0]} and {last['none', 1]} (paper 0.00 ± 0.00)" in readme
     assert f"Its {last['none', 2]} sets the cell's std" in readme
-    assert ("({} / {}, {} / {}, {} / {})".format(
-        *(last[mode, s] for s in range(3) for mode in ("rc", "none")))) in readme
+    assert f"({_pairs(last)})" in readme
     findings = _text(FINDINGS)
     assert f"({last['none', 0]} and {last['none', 1]} against 0.00 ± 0.00)" in findings
     assert f"after 100k ({last['none', 2]})" in findings
@@ -479,8 +484,7 @@ def test_the_pullcube_three_seed_runs_are_the_metrics():
     assert learned == [1, 2] and all(float(success["none", s]) < 0.01 for s in range(3))
     assert (f"RC-SAC in two seeds ({success['rc', 1]} and {success['rc', 2]}) and SAC in none "
             f"(at most {max((success['none', s] for s in range(3)), key=float)})") in findings
-    assert "({} / {}, {} / {}, {} / {}, RC-SAC / SAC)".format(
-        *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
+    assert f"({_pairs(score)}, RC-SAC / SAC)" in readme
     critics = {(c.curriculum, c.seed): c for c in soft_bound.critics(folder)}
     peak, chunk = critics["none", 0].peak()
     excess, at = critics["none", 0].largest_excess()
@@ -528,12 +532,9 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
     def metrics(task):
         return os.path.join(folder, task, "metrics.csv.gz")
 
-    def pairs(task, key):
-        last = _last_window(metrics(task), key)
-        return ", ".join(f"{last['rc', s]} / {last['none', s]}" for s in range(3))
-
     assert ("(RC-TD3 / TD3, seeds 0-2): r_w_target {}; r_base {}; r_aux {}.".format(
-        *(pairs("reacher-easy", k) for k in ("r_w_target", "r_base", "r_aux")))) in readme
+        *(_pairs(_last_window(metrics("reacher-easy"), k))
+          for k in ("r_w_target", "r_base", "r_aux")))) in readme
     passed = _first_pass(metrics("reacher-easy"))
     assert ("first passed 0.9 at {}k, {}k and {}k for TD3, and at {}k, {}k and {}k".format(
         *(passed[m, s] // 1000 for m in ("none", "rc") for s in range(3)))) in readme
@@ -581,8 +582,7 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
     assert (f"RC-TD3 in two ({success['rc', 0]} and {success['rc', 2]}) and TD3 in one "
             f"({success['none', 0]}; the others {success['none', 1]} and {success['none', 2]})"
             ) in findings
-    assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
-        *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
+    assert f"({_pairs(score)}, RC-TD3 / TD3)" in readme
     assert all(float(score["rc", s]) < float(score["none", s]) for s in range(3))
     switches = _switches(metrics)
     assert [switches[s] for s in range(3)] == [-1, 134_000, -1]
@@ -618,8 +618,7 @@ def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
     assert set(_switches(metrics).values()) == {-1}
 
     score, aux = _last_window(metrics, "r_w_target"), _last_window(metrics, "r_aux")
-    assert "({} / {}, {} / {}, {} / {}, RC-TD3 / TD3)".format(
-        *(score[m, s] for s in range(3) for m in ("rc", "none"))) in readme
+    assert f"({_pairs(score)}, RC-TD3 / TD3)" in readme
     assert "(r_aux {}, {}, {})".format(*(aux["rc", s] for s in range(3))) in readme
     r_aux, loss = ({s: _means(metrics, 20_000, key, curriculum="none", seed=str(s))
                     for s in range(3)} for key in ("r_aux", "critic_loss"))
