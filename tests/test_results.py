@@ -467,8 +467,8 @@ def _program_folder(name: str):
     """A one-program results folder: its path, its metrics, its README and
     the findings (``FINDINGS``; both folded to single spaces)."""
     folder = os.path.join(RESULTS, name)
-    return (folder, os.path.join(folder, "metrics.csv.gz"),
-            _text(os.path.join(folder, "README.md")), _text(FINDINGS))
+    ((*_, metrics),) = _programs(name)
+    return folder, metrics, _text(os.path.join(folder, "README.md")), _text(FINDINGS)
 
 
 def test_the_pullcube_three_seed_runs_are_the_metrics():
