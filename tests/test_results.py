@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 import envs
-from experiments.paper import reproduce, soft_bound
+from experiments.paper import reproduce, soft_bound, switch
 from experiments.paper.summarize import open_metrics, windows
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -640,6 +640,56 @@ def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
     assert "LiftPegUprightMO-v1, one for the other four cells" in findings
 
 
+def test_the_finger_turn_td3_three_seed_runs_are_the_metrics():
+    """The H200 finger-turn TD3 README and the findings: no run above the
+    prefill's level, the zero-scoring episodes, the seed pairs' shared
+    starts, the baselines' still hands and phase 0's large actions, the
+    switch's longest streaks and the critics' nearest approach."""
+    folder, tasks = "h200-2026-12-24-finger-turn-td3-500k-3seed", ("easy", "hard")
+    readme, findings = _text(os.path.join(RESULTS, folder, "README.md")), _text(FINDINGS)
+    base, aux = {}, {}
+    for t in tasks:
+        metrics = _task_metrics(folder, f"finger-turn-{t}")
+        base[t] = {(row["curriculum"], int(row["seed"])): np.asarray(m)
+                   for row, m in windows(metrics, 1000, "r_base").values()}
+        aux[t] = {(row["curriculum"], int(row["seed"])): m[1:]
+                  for row, m in windows(metrics, 50_000, "r_aux").values()}
+        assert set(_switches(metrics).values()) == {-1}
+    prefill = {t: ["{:.3f}".format(base[t]["none", s][:10].mean()) for s in range(3)]
+               for t in tasks}
+    assert all(np.array_equal(base[t]["none", s][:10], base[t]["rc", s][:10])
+               for t in tasks for s in range(3))
+    assert ("0.265, 0.341 and 0.205 by seed on easy; 0.109, 0.181 and 0.112 on hard"
+            ) in readme and prefill == {"easy": ["0.265", "0.341", "0.205"],
+                                        "hard": ["0.109", "0.181", "0.112"]}
+    zeros = {t: [int((r[-50:] == 0).sum()) for r in base[t].values()] for t in tasks}
+    assert (f"{min(zeros['easy'])}-{max(zeros['easy'])} per run on easy and "
+            f"{min(zeros['hard'])}-{max(zeros['hard'])} on hard") in readme
+    together = [np.mean((base[t]["none", s][10:] > 0) == (base[t]["rc", s][10:] > 0))
+                for t in tasks for s in range(3)]
+    assert f"together on {100 * min(together):.0f}-{100 * max(together):.0f} % of" in readme
+
+    def span(mode):
+        every = np.concatenate([aux[t][mode, s] for t in tasks for s in range(3)])
+        return f"{every.min():.2f}-{every.max():.2f}"
+
+    assert f"(r_aux {span('none')} per 50k window from 50k on)" in readme
+    assert f"(r_aux {span('rc')} per 50k window from 50k on;" in readme
+
+    streaks = {t: [r.longest_streak()[0] for r in sorted(
+        switch.replay(os.path.join(RESULTS, folder, f"finger-turn-{t}")), key=lambda r: r.seed)]
+        for t in tasks}
+    assert ("the longest streak was {}, {} and {} chunks on easy and {}, {} and {} on hard".format(
+        *streaks["easy"], *streaks["hard"])) in readme
+
+    excess = [(*c.largest_excess(), t, c.curriculum, c.seed) for t in tasks
+              for c in soft_bound.critics(os.path.join(RESULTS, folder, f"finger-turn-{t}"))]
+    top, chunk, *who = max(excess)
+    assert who == ["easy", "none", 1] and top < 0
+    assert f"finger-turn-easy TD3 seed 1, {-top:.1f} below it at chunk {chunk}" in readme
+    assert "(SAC and TD3, three seeds each): both baselines hold still" in findings
+
+
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
@@ -706,7 +756,7 @@ def test_the_readme_summary_of_the_findings_is_the_metrics():
     SAC in all 9 seed pairs of the paper's three strongest tasks and RC-TD3
     above TD3 on finger-spin; the curriculum ahead where its phase 0 learned
     first; and RC-SAC never switching on pendulum-swingup, finger-turn and
-    fish-swim."""
+    fish-swim, nor RC-TD3 on finger-turn."""
     readme = _text(os.path.join(REPO, "README.md"))
     for algo, tasks in (("sac", ("finger-spin", "cheetah-run", "walker-run")),
                         ("td3", ("finger-spin",))):
@@ -730,7 +780,11 @@ def test_the_readme_summary_of_the_findings_is_the_metrics():
                          ("h100-2026-12-23-finger-turn-sac-500k-3seed", "finger-turn-hard"),
                          ("h200-2026-12-24-fish-swim-sac-500k-3seed", "fish-swim")):
         assert set(_switches(_task_metrics(folder, task)).values()) == {-1}, task
-    assert "(never for RC-SAC on pendulum-swingup, finger-turn and fish-swim)" in readme
+    assert "(never for RC-SAC on pendulum-swingup, finger-turn and fish-swim," in readme
+    for task in ("finger-turn-easy", "finger-turn-hard"):
+        folder = "h200-2026-12-24-finger-turn-td3-500k-3seed"
+        assert set(_switches(_task_metrics(folder, task)).values()) == {-1}, task
+    assert "nor for RC-TD3 on finger-turn)" in readme
 
 
 def test_the_pullcube_sac_tau_probe_is_its_metrics():
