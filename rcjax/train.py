@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 import envs
-from rcjax import memory
+from rcjax import memory, provenance
 from rcjax.checkpoint import Checkpointer, RunDirLock
 from rcjax.config import (
     ConfigError,
@@ -127,6 +127,7 @@ def _train(exp, run_dir, runner, hp, total_chunks, *, resume, progress, tensorbo
     else:
         with open(os.path.join(run_dir, "config.yaml"), "w") as f:
             yaml.safe_dump(exp.settings, f, sort_keys=False)
+    provenance.record(run_dir, runner.devices, done, resume)
     log = MetricsLog(run_dir, exp.runs, tensorboard=tensorboard,
                      resume_chunk=done if resume else None)
     if resume:  # a run that failed before stays stopped

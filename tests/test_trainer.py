@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import envs
-from rcjax import actor_critic, sac, td3
+from rcjax import actor_critic, provenance, sac, td3
 from rcjax.config import resolve
 from rcjax.defaults import flat_defaults
 from rcjax.train import train
@@ -351,3 +351,9 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
     with open(os.path.join(part, "metrics.csv")) as f:
         rows = list(csv.DictReader(f))
     assert [int(r["chunk"]) for r in rows] == [c for c in range(1, 7) for _ in range(2)]
+    # Each process that trained the run left its entry: the start, then the resume.
+    first, second = provenance.read(part)
+    assert (first["from_chunk"], second["from_chunk"]) == (0, 3)
+    assert second["packages"]["jax"] == jax.__version__
+    assert second["devices"] == [f"{d.platform}: {d.device_kind}" for d in runner.devices]
+    assert len(provenance.read(str(tmp_path / "full"))) == 1
