@@ -366,11 +366,16 @@ def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
                {"r_base", "q_mean", "critic_loss", "alpha"})
 
 
+def _by_run(path: str, window: int, key: str) -> dict:
+    """Per (curriculum, seed): a run's means of ``key`` per ``window`` steps."""
+    return {(row["curriculum"], int(row["seed"])): np.asarray(means)
+            for row, means in windows(path, window, key).values()}
+
+
 def _last_window(path: str, key: str, window: int = 50_000) -> dict:
     """Per (curriculum, seed): a run's mean ``key`` over its last ``window``
     steps, as the READMEs print it (3 decimals)."""
-    return {(row["curriculum"], int(row["seed"])): f"{means[-1]:.3f}"
-            for row, means in windows(path, window, key).values()}
+    return {run: f"{means[-1]:.3f}" for run, means in _by_run(path, window, key).items()}
 
 
 def _pairs(last: dict) -> str:
@@ -420,11 +425,10 @@ def _first_pass(path: str, threshold: float = 0.9, chunks: int = 10, chunk_steps
     """Per (curriculum, seed): the step at which a run's mean r_base over
     ``chunks`` consecutive chunks first reaches ``threshold`` (None if never)."""
     out = {}
-    for row, base in windows(path, chunk_steps, "r_base").values():
+    for run, base in _by_run(path, chunk_steps, "r_base").items():
         held = np.convolve(base, np.ones(chunks) / chunks, "valid")
         hits = np.flatnonzero(held >= threshold)
-        out[row["curriculum"], int(row["seed"])] = (
-            int(hits[0] + chunks) * chunk_steps if hits.size else None)
+        out[run] = int(hits[0] + chunks) * chunk_steps if hits.size else None
     return out
 
 
@@ -549,8 +553,8 @@ def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
     assert "0.715, 0.693 and 0.811 against TD3's 0.109, 0.402 and 0.251" in readme
     assert [hard["rc", s] for s in range(3)] == ["0.715", "0.693", "0.811"]
     assert [hard["none", s] for s in range(3)] == ["0.109", "0.402", "0.251"]
-    reached = {(row["curriculum"], int(row["seed"])): int((np.asarray(base[-50:]) > 0.9).sum())
-               for row, base in windows(metrics("reacher-hard"), 1000, "r_base").values()}
+    reached = {run: int((base[-50:] > 0.9).sum())
+               for run, base in _by_run(metrics("reacher-hard"), 1000, "r_base").items()}
     assert [reached["rc", s] for s in range(3)] == [35, 34, 40]
     assert [reached["none", s] for s in range(3)] == [5, 17, 12]
     assert ("reached the target (r_base > 0.9) in {}, {} and {}, and TD3 in {}, {} and {}".format(
@@ -647,21 +651,14 @@ def test_the_finger_turn_td3_three_seed_runs_are_the_metrics():
     switch's longest streaks and the critics' nearest approach."""
     folder, tasks = "h200-2026-12-24-finger-turn-td3-500k-3seed", ("easy", "hard")
     readme, findings = _text(os.path.join(RESULTS, folder, "README.md")), _text(FINDINGS)
-    base, aux = {}, {}
-    for t in tasks:
-        metrics = _task_metrics(folder, f"finger-turn-{t}")
-        base[t] = {(row["curriculum"], int(row["seed"])): np.asarray(m)
-                   for row, m in windows(metrics, 1000, "r_base").values()}
-        aux[t] = {(row["curriculum"], int(row["seed"])): m[1:]
-                  for row, m in windows(metrics, 50_000, "r_aux").values()}
-        assert set(_switches(metrics).values()) == {-1}
-    prefill = {t: ["{:.3f}".format(base[t]["none", s][:10].mean()) for s in range(3)]
-               for t in tasks}
+    metrics = {t: _task_metrics(folder, f"finger-turn-{t}") for t in tasks}
+    base = {t: _by_run(metrics[t], 1000, "r_base") for t in tasks}
+    aux = {t: _by_run(metrics[t], 50_000, "r_aux") for t in tasks}
+    assert all(set(_switches(metrics[t]).values()) == {-1} for t in tasks)
     assert all(np.array_equal(base[t]["none", s][:10], base[t]["rc", s][:10])
                for t in tasks for s in range(3))
-    assert ("0.265, 0.341 and 0.205 by seed on easy; 0.109, 0.181 and 0.112 on hard"
-            ) in readme and prefill == {"easy": ["0.265", "0.341", "0.205"],
-                                        "hard": ["0.109", "0.181", "0.112"]}
+    prefill = [f"{base[t]['none', s][:10].mean():.3f}" for t in tasks for s in range(3)]
+    assert "{}, {} and {} by seed on easy; {}, {} and {} on hard".format(*prefill) in readme
     zeros = {t: [int((r[-50:] == 0).sum()) for r in base[t].values()] for t in tasks}
     assert (f"{min(zeros['easy'])}-{max(zeros['easy'])} per run on easy and "
             f"{min(zeros['hard'])}-{max(zeros['hard'])} on hard") in readme
@@ -670,7 +667,7 @@ def test_the_finger_turn_td3_three_seed_runs_are_the_metrics():
     assert f"together on {100 * min(together):.0f}-{100 * max(together):.0f} % of" in readme
 
     def span(mode):
-        every = np.concatenate([aux[t][mode, s] for t in tasks for s in range(3)])
+        every = np.concatenate([aux[t][mode, s][1:] for t in tasks for s in range(3)])
         return f"{every.min():.2f}-{every.max():.2f}"
 
     assert f"(r_aux {span('none')} per 50k window from 50k on)" in readme
