@@ -41,6 +41,14 @@ from jax.experimental import io_callback
 __all__ = ["HostEnvError", "WorkerProcess", "ordered_rows", "pure_rows"]
 
 
+def usable_cpus() -> int:
+    """The cores this process may run on: its CPU affinity, which a container
+    or ``taskset`` can set below the machine's ``os.cpu_count()``."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 class HostEnvError(RuntimeError):
     """A host env failed (a dead worker, a wrong action shape, an env error)."""
 

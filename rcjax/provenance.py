@@ -4,8 +4,9 @@
 trained the run: the first start and each resume (a resume may run on
 another machine). Each entry names the chunk it started from, the time, the
 packages that set the numbers (JAX, the networks and optimiser, the physics)
-with their versions, the devices and the host's CPU count, so that a result
-can say what made it without anyone having written it down.
+with their versions, the devices, and the host's CPU count with how many of
+those cores the process could use, so that a result can say what made it
+without anyone having written it down.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import platform
 import sys
 
 import yaml
+
+from envs import host
 
 FILE = "provenance.yaml"
 # The distributions whose versions can change a run's numbers or speed; the
@@ -47,7 +50,7 @@ def entry(devices, chunk: int) -> dict:
         "packages": versions(),
         "devices": [f"{d.platform}: {d.device_kind}" for d in devices],
         "host": {"machine": platform.machine(), "cpu_count": os.cpu_count(),
-                 "system": sys.platform},
+                 "cpus_usable": host.usable_cpus(), "system": sys.platform},
     }
 
 

@@ -1,6 +1,7 @@
 """``provenance.yaml``: what each process that trained a run ran with."""
 
 import importlib.metadata
+import os
 import types
 
 import jax
@@ -25,3 +26,21 @@ def test_a_resume_appends_and_a_fresh_start_replaces(tmp_path):
     provenance.record(run_dir, CPU, 0, resume=False)
     assert [e["from_chunk"] for e in provenance.read(run_dir)] == [0]
     assert not (tmp_path / "provenance.yaml.tmp").exists()
+
+
+def test_the_cores_counted_are_the_ones_the_process_may_use(monkeypatch):
+    # A container or taskset gives a process fewer cores than the machine
+    # has: the physics workers, the split between programs and the record
+    # all go by the process's affinity, and the record keeps both counts.
+    from envs import host
+    from envs.dmc import native
+    from experiments.paper import reproduce
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert host.usable_cpus() == 3
+    assert native.check_workers(None) == 3
+    assert reproduce._worker_share("mujoco", [], 2) == ["physics_workers=1"]
+    assert reproduce._worker_share("mujoco", [], 1) == []
+    entry = provenance.entry(CPU, 0)
+    assert (entry["host"]["cpu_count"], entry["host"]["cpus_usable"]) == (8, 3)

@@ -63,7 +63,7 @@ __all__ = ["HostPhysics", "NativeEnv", "STATE_SPEC", "check_workers", "reset_see
 def check_workers(workers: int | None) -> int:
     """``workers`` (``None``: the cores this process may use) as a positive int."""
     if workers is None:
-        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        return host.usable_cpus()
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"physics_workers={workers!r} must be an integer >= 1 "
                          "(host processes stepping physics=mujoco; null: one per core)")

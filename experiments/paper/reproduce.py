@@ -42,6 +42,7 @@ import numpy as np
 import yaml
 
 import envs
+from envs.host import usable_cpus
 from experiments.paper import estimate
 from rcjax.config import ConfigError, check_keys, resolve
 from rcjax.defaults import flat_defaults
@@ -472,7 +473,7 @@ def _worker_share(physics: str | None, args, jobs: int) -> list[str]:
     (a result never depends on the worker count)."""
     if jobs == 1 or physics != "mujoco" or any(a.startswith("physics_workers=") for a in args):
         return []
-    return [f"physics_workers={max(1, (os.cpu_count() or 1) // jobs)}"]
+    return [f"physics_workers={max(1, usable_cpus() // jobs)}"]
 
 
 def cpu_rates_line(rates, others) -> str:
