@@ -6,6 +6,7 @@ import dataclasses
 import os
 import re
 
+import jax
 import numpy as np
 import pytest
 import yaml
@@ -13,6 +14,7 @@ from cli_run import cpu_env, group_commands, wait_for_rows
 from scipy.signal import savgol_filter
 
 import envs
+from envs.host import usable_cpus
 from experiments.paper import estimate, reproduce
 from rcjax.config import CHOICES, ConfigError, resolve
 
@@ -278,6 +280,24 @@ def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path,
     # before the convergence switch can fire, so the curriculum runs never switched.
     assert f"| probe-action | {np.mean(finals):.3f} ± {np.std(finals, ddof=1):.3f}*‡ |" in text
     assert "(t_switch, by seed): probe-action RC-SAC never, never." in text
+    # What trained it, from provenance.yaml: the start and the resume.
+    assert (f"- probe-action/RC-SAC: 2 processes (a start and 1 resume); "
+            f"1 x cpu: cpu; {usable_cpus()} CPU cores; jax {jax.__version__}; flax ") in text
+
+
+def test_made_with_names_what_the_record_misses_and_each_value_once(tmp_path):
+    run_dir = str(tmp_path)
+    assert reproduce.made_with(run_dir) is None
+    (tmp_path / "config.yaml").write_text("chunk_steps: 1000\n")
+    gpu = {"packages": {"jax": "0.11.0", "mujoco": "3.3.1"}, "devices": ["gpu: NVIDIA H200"],
+           "host": {"cpu_count": 16, "cpus_usable": 16}}
+    cpu = {"packages": {"jax": "0.10.2", "mujoco": "3.3.1"}, "devices": ["cpu: cpu"],
+           "host": {"cpu_count": 2}}  # written before cpus_usable was recorded
+    (tmp_path / "provenance.yaml").write_text(yaml.safe_dump(
+        [dict(gpu, from_chunk=120), dict(gpu, from_chunk=144), dict(cpu, from_chunk=160)]))
+    assert reproduce.made_with(run_dir) == (
+        "3 processes from step 120,000 (the steps before it: not recorded); "
+        "1 x gpu: NVIDIA H200, 1 x cpu: cpu; 16, 2 CPU cores; jax 0.11.0, 0.10.2; mujoco 3.3.1")
 
 
 def test_a_misspelt_key_in_a_config_fails_in_one_line(tmp_path, monkeypatch, capsys):

@@ -59,6 +59,9 @@ def _staged(folder: str, root) -> reproduce.Experiment:
         dst.mkdir(parents=True)
         with open_metrics(metrics) as src, open(dst / "metrics.csv", "w", newline="") as out:
             shutil.copyfileobj(src, out)
+        for kept in ("config.yaml", "provenance.yaml"):  # the report's "Made with"
+            if os.path.exists(beside := os.path.join(os.path.dirname(metrics), kept)):
+                shutil.copy(beside, dst / kept)
     dirs = {program for _, _, program, _ in programs}
     labels = [p.label for p in exp.programs()
               if os.path.basename(exp.run_dir("", "", p.label)) in dirs]

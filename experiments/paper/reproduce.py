@@ -44,6 +44,7 @@ import yaml
 import envs
 from envs.host import usable_cpus
 from experiments.paper import estimate
+from rcjax import provenance
 from rcjax.config import ConfigError, check_keys, resolve
 from rcjax.defaults import flat_defaults
 from rcjax.logger import failed_chunks, read_history
@@ -681,6 +682,13 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
     return groups, missing
 
 
+def _program_dirs(exp: Experiment, root: str) -> list[str]:
+    """The run directories of ``exp`` under ``root`` that hold metrics."""
+    return [d for env in exp.envs for program in exp.programs()
+            if os.path.exists(os.path.join(d := exp.run_dir(root, env, program.label),
+                                           "metrics.csv"))]
+
+
 def _protocol_steps(exp: Experiment, env: str, program: Program) -> int:
     """The steps per run the experiment's config gives this program."""
     return _program("", exp.program_overrides(env, program) + ["run_dir=unused"])[3]
@@ -763,6 +771,39 @@ def plot(exp: Experiment, groups: dict, metric: str, path: str) -> bool:
     return True
 
 
+# The versions a report names for each program; provenance.yaml holds the rest.
+_MADE_WITH = ("jax", "flax", "mujoco", "mani_skill")
+
+
+def made_with(run_dir: str) -> str | None:
+    """What trained ``run_dir``, from its ``provenance.yaml`` (None without
+    one): how many processes from which step, their devices and usable
+    cores, and the versions of :data:`_MADE_WITH`, each value once."""
+    entries = provenance.read(run_dir)
+    if not entries:
+        return None
+    with open(os.path.join(run_dir, "config.yaml")) as f:
+        chunk_steps = int(yaml.safe_load(f)["chunk_steps"])
+
+    def once(values):
+        return ", ".join(dict.fromkeys(str(v) for v in values))
+
+    first = entries[0]["from_chunk"] * chunk_steps
+    n = len(entries)
+    processes = f"{n} process{'es' if n > 1 else ''}"
+    if first:
+        processes += f" from step {first:,} (the steps before it: not recorded)"
+    elif n > 1:
+        processes += f" (a start and {n - 1} resume{'s' if n > 2 else ''})"
+    parts = [processes,
+             once(f"{len(e['devices'])} x {once(e['devices'])}" for e in entries),
+             once(e["host"].get("cpus_usable", e["host"]["cpu_count"]) for e in entries)
+             + " CPU cores"]
+    parts += [f"{name} {once(e['packages'][name] for e in entries)}" for name in _MADE_WITH
+              if any(name in e["packages"] for e in entries)]
+    return "; ".join(parts)
+
+
 def report(exp: Experiment, root: str) -> str:
     """Writes ``report.md`` and ``<metric>.png`` next to the runs; returns the
     report's path."""
@@ -833,6 +874,12 @@ def report(exp: Experiment, root: str) -> str:
                       f"polyorder 2 over {windows}; ± std shaded)", ""]
         else:
             lines += ["No run logs it.", ""]
+    made = [(d, made_with(d)) for d in _program_dirs(exp, root)]
+    if any(line for _, line in made):
+        lines += ["## Made with", "", "From each program's provenance.yaml:", ""]
+        lines += [f"- {os.path.relpath(d, out_dir)}: {line or 'not recorded'}"
+                  for d, line in made]
+        lines += [""]
     path = os.path.join(out_dir, "report.md")
     with open(path, "w") as f:
         f.write("\n".join(lines))
