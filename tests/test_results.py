@@ -690,6 +690,79 @@ def test_the_finger_turn_td3_three_seed_runs_are_the_metrics():
     assert "(SAC and TD3, three seeds each): both baselines hold still" in findings
 
 
+PENDULUM_FISH_TD3 = "h100-2026-12-24-pendulum-fish-swim-td3-500k-3seed"
+
+
+def test_the_pendulum_and_fish_swim_td3_three_seed_runs_are_the_metrics():
+    """The H100 pendulum-swingup / fish-swim TD3 README and the findings: the
+    baselines' still hands, phase 0's swing-ups and large actions, the
+    fish-swim prefill, the switch's guard and streaks and the critics'
+    nearest approach."""
+    tasks = ("pendulum-swingup", "fish-swim")
+    readme = _text(os.path.join(RESULTS, PENDULUM_FISH_TD3, "README.md"))
+    findings = _text(FINDINGS)
+    metrics = {t: _task_metrics(PENDULUM_FISH_TD3, t) for t in tasks}
+    base = {t: _by_run(metrics[t], 1000, "r_base") for t in tasks}
+    aux = {t: _by_run(metrics[t], 50_000, "r_aux") for t in tasks}
+    last = {t: {k: _last_window(metrics[t], k) for k in ("r_base", "r_aux", "r_w_target")}
+            for t in tasks}
+
+    def span(values, digits=2):
+        return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
+
+    still = {t: span(np.concatenate([aux[t]["none", s][1:] for s in range(3)])) for t in tasks}
+    assert (f"r_aux {still['pendulum-swingup']} per 50k window from 50k on in "
+            f"pendulum-swingup and {still['fish-swim']} in fish-swim") in readme
+    pend = base["pendulum-swingup"]
+    swung = [np.flatnonzero(pend["none", s] > 0.9) + 1 for s in range(3)]  # chunk k ends at k*1000
+    assert swung[0].size == swung[2].size == 0
+    assert (f"seed 1 began to swing up late ({swung[1].size} chunks scored above 0.9, the "
+            f"first at {swung[1][0]}k; r_base {last['pendulum-swingup']['r_base']['none', 1]} "
+            "over the last 50k), "
+            f"the other two never did (r_base {last['pendulum-swingup']['r_base']['none', 0]})"
+            ) in readme
+    up = [int((pend["rc", s][-50:] > 0.9).sum()) for s in range(3)]
+    zero = [int((pend["rc", s][-50:] == 0).sum()) for s in range(3)]
+    assert up[1] == 0 and (pend["rc", 1] <= 0.9).all()
+    assert (f"seed 0 scored above 0.9 in {up[0]} and exactly 0 in {zero[0]}, seed 2 in {up[2]} "
+            f"and {zero[2]}; seed 1 never scored above 0.9 (r_base "
+            f"{last['pendulum-swingup']['r_base']['rc', 1]} over the last 50k)") in readme
+    rc_aux = [float(last["pendulum-swingup"]["r_aux"]["rc", s]) for s in range(3)]
+    assert f"(r_aux {span(rc_aux, 3)}) it is" in readme
+    fish = last["fish-swim"]
+    assert f"({span([float(fish['r_base']['rc', s]) for s in range(3)], 3)} over the last 50k)" \
+        in readme
+    prefill = [f"{base['fish-swim']['rc', s][:10].mean():.3f}" for s in range(3)]
+    assert "steps: {}, {} and {} by seed;".format(*prefill) in readme
+    assert f"(r_aux {span([float(fish['r_aux']['rc', s]) for s in range(3)], 3)})" in readme
+    guard = {t: [100 * np.mean(base[t]["rc", s][100:] > 1.5 * base[t]["rc", s][:10].mean())
+                 for s in range(3)] for t in tasks}
+    streaks = {t: [r.longest_streak()[0] for r in sorted(
+        switch.replay(os.path.join(RESULTS, PENDULUM_FISH_TD3, t)), key=lambda r: r.seed)]
+        for t in tasks}
+    assert ("from 100k on {:.0f} %, {:.0f} % and {:.0f} % of the chunks were above the guard, "
+            "and the longest streaks were {}, {} and {} chunks by seed").format(
+        *guard["pendulum-swingup"], *streaks["pendulum-swingup"]) in readme
+    assert ("{:.0f} %, {:.0f} % and {:.0f} % of the chunks above the guard, longest streaks "
+            "{}, {} and {}").format(*guard["fish-swim"], *streaks["fish-swim"]) in readme
+    for t, words in (("pendulum-swingup", "chunk {} on pendulum-swingup"),
+                     ("fish-swim", "chunk {} on fish-swim")):
+        top, chunk, curriculum, seed = max(
+            (*c.largest_excess(), c.curriculum, c.seed)
+            for c in soft_bound.critics(os.path.join(RESULTS, PENDULUM_FISH_TD3, t)))
+        assert (curriculum, seed) == ("none", 1) and top < 0
+        assert f"{-top:.1f} below it at " + words.format(chunk) in readme
+    mean = {t: np.mean([float(last[t]["r_w_target"]["none", s]) for s in range(3)]) for t in tasks}
+    assert f"{0.49 - mean['pendulum-swingup']:.3f} below the paper's 0.49 ± 0.01" in readme
+    assert f"within {0.51 - mean['fish-swim']:.3f} of the paper's 0.51 ± 0.01" in readme
+    sac = _last_window(_task_metrics("h200-2026-12-23-pendulum-swingup-sac-500k-3seed",
+                                     "pendulum-swingup"), "r_w_target")
+    sac_mean = np.mean([float(sac["none", s]) for s in range(3)])
+    assert (f"hold still, {0.49 - mean['pendulum-swingup']:.3f} (TD3) and {0.49 - sac_mean:.3f} "
+            "(SAC) below the paper's 0.49 ± 0.01") in findings
+    assert f"as TD3 ({mean['fish-swim']:.3f} ± " in findings
+
+
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
@@ -781,10 +854,11 @@ def test_the_readme_summary_of_the_findings_is_the_metrics():
                          ("h200-2026-12-24-fish-swim-sac-500k-3seed", "fish-swim")):
         assert set(_switches(_task_metrics(folder, task)).values()) == {-1}, task
     assert "(never for RC-SAC on pendulum-swingup, finger-turn and fish-swim," in readme
-    for task in ("finger-turn-easy", "finger-turn-hard"):
-        folder = "h200-2026-12-24-finger-turn-td3-500k-3seed"
+    for folder, task in (("h200-2026-12-24-finger-turn-td3-500k-3seed", "finger-turn-easy"),
+                         ("h200-2026-12-24-finger-turn-td3-500k-3seed", "finger-turn-hard"),
+                         (PENDULUM_FISH_TD3, "pendulum-swingup"), (PENDULUM_FISH_TD3, "fish-swim")):
         assert set(_switches(_task_metrics(folder, task)).values()) == {-1}, task
-    assert "nor for RC-TD3 on finger-turn)" in readme
+    assert "nor for RC-TD3 on finger-turn, pendulum-swingup and fish-swim)" in readme
 
 
 def test_the_pullcube_sac_tau_probe_is_its_metrics():
