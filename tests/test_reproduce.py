@@ -291,13 +291,14 @@ def test_made_with_names_what_the_record_misses_and_each_value_once(tmp_path):
     (tmp_path / "config.yaml").write_text("chunk_steps: 1000\n")
     gpu = {"packages": {"jax": "0.11.0", "mujoco": "3.3.1"}, "devices": ["gpu: NVIDIA H200"],
            "host": {"cpu_count": 16, "cpus_usable": 16}}
-    cpu = {"packages": {"jax": "0.10.2", "mujoco": "3.3.1"}, "devices": ["cpu: cpu"],
-           "host": {"cpu_count": 2}}  # written before cpus_usable was recorded
+    cpu = {"packages": {"jax": "0.10.2", "mujoco": "3.3.1", "mani_skill": "3.0.1"},
+           "devices": ["cpu: cpu"], "host": {"cpu_count": 2}}  # before cpus_usable was kept
     (tmp_path / "provenance.yaml").write_text(yaml.safe_dump(
         [dict(gpu, from_chunk=120), dict(gpu, from_chunk=144), dict(cpu, from_chunk=160)]))
     assert reproduce.made_with(run_dir) == (
         "3 processes from step 120,000 (the steps before it: not recorded); "
-        "1 x gpu: NVIDIA H200, 1 x cpu: cpu; 16, 2 CPU cores; jax 0.11.0, 0.10.2; mujoco 3.3.1")
+        "1 x gpu: NVIDIA H200, 1 x cpu: cpu; 16, 2 CPU cores; jax 0.11.0, 0.10.2; mujoco 3.3.1; "
+        "mani_skill 3.0.1")
 
 
 def test_a_misspelt_key_in_a_config_fails_in_one_line(tmp_path, monkeypatch, capsys):

@@ -799,8 +799,10 @@ def made_with(run_dir: str) -> str | None:
              once(f"{len(e['devices'])} x {once(e['devices'])}" for e in entries),
              once(e["host"].get("cpus_usable", e["host"]["cpu_count"]) for e in entries)
              + " CPU cores"]
-    parts += [f"{name} {once(e['packages'][name] for e in entries)}" for name in _MADE_WITH
-              if any(name in e["packages"] for e in entries)]
+    for name in _MADE_WITH:
+        if any(name in e["packages"] for e in entries):
+            parts.append(name + " " + once(e["packages"][name] for e in entries
+                                           if name in e["packages"]))
     return "; ".join(parts)
 
 
