@@ -609,7 +609,7 @@ def test_the_pullcube_td3_three_seed_runs_are_the_metrics():
                   and c.largest_excess(phase0=True) == (excess, chunk)]
     assert nearest.seed == 2 and excess < 0
     assert f"RC-TD3 seed 2's phase 0, {-excess:.1f} below it at chunk {chunk}" in readme
-    assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)})" in findings
+    assert f"(the three of PullCubeMO-v1's three-seed program at least {int(-excess)}," in findings
 
 
 def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
@@ -644,7 +644,56 @@ def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
     assert f"TD3 seed 1, {-excess:.1f} below it at chunk {chunk}" in readme
     rc = max(c.largest_excess(phase0=True)[0] for c in critics if c.curriculum == "rc")
     assert f"at least {-rc:.1f} under it" in readme
-    assert "LiftPegUprightMO-v1, one for the other four cells" in findings
+    assert "LiftPegUprightMO-v1, one for the other three cells" in findings
+
+
+def test_the_pullcubetool_td3_three_seed_runs_are_the_metrics():
+    """The PullCubeToolMO-v1 TD3 three-seed README and the findings: the
+    switches and final w, the successful episodes, each TD3 seed's early cut
+    and seed 2's later loss, phase 0's r_base and action terms, and the
+    critics' nearest approach."""
+    folder, metrics, readme, findings = _program_folder(
+        "cpu-2026-12-24-PullCubeToolMO-v1-td3-200k-3seed")
+    switches = _switches(metrics)
+    assert "({}k, {}k and {}k by seed)".format(*(switches[s] // 1000 for s in range(3))) in readme
+    w = _by_run(metrics, 1000, "w")
+    assert "at 200k w was {:.3f}, {:.3f} and {:.3f} of the 0.25 target".format(
+        *(w["rc", s][-1] for s in range(3))) in readme
+    episodes = {run: int(round(20 * sr.sum()))  # 20 50-step episodes a chunk
+                for run, sr in _by_run(metrics, 1000, "success_rate").items()}
+    assert ("{}, {} and {} of TD3's succeeded (seeds 0-2) and {}, {} and {} of RC-TD3's".format(
+        *(episodes[c, s] for c in ("none", "rc") for s in range(3)))) in readme
+    score, base, aux = (_last_window(metrics, k) for k in ("r_w_target", "r_base", "r_aux"))
+    assert "every seed** ({}, {} and {} over the last 50k)".format(
+        *(score["none", s] for s in range(3))) in readme
+    assert ("({}, {} and {} against {}, {} and {} over the last 50k) with large actions "
+            "(r_aux {}, {} and {})").format(*(base["rc", s] for s in range(3)),
+                                            *(base["none", s] for s in range(3)),
+                                            *(aux["rc", s] for s in range(3))) in readme
+    assert f"every seed pair ({_pairs(score)}, RC-TD3 / TD3)" in readme
+    r_aux, loss = ({s: _means(metrics, 20_000, key, curriculum="none", seed=str(s))
+                    for s in range(3)} for key in ("r_aux", "critic_loss"))
+    assert "(r_aux {:.3f}, {:.3f} and {:.3f} over 20k-40k)".format(
+        *(r_aux[s][1] for s in range(3))) in readme
+    worst = [min(r_aux[s][2:]) for s in (0, 1)]
+    assert f"(at worst {worst[0]:.3f} and {worst[1]:.3f} per 20k window after 40k)" in readme
+    assert int(np.argmin(r_aux[2][1:])) + 1 == 5 and int(np.argmax(loss[2][1:])) + 1 == 5
+    assert (f"({r_aux[2][5]:.3f} over 100k-120k) while its critic loss rose from "
+            f"{loss[2][2]:.3f} (40k-60k) to {loss[2][5]:.3f} per 20k window") in readme
+    assert f"({r_aux[2][-1]:.3f} over the last 20k)" in readme
+    assert (f"PullCubeToolMO-v1 TD3 seed 2 (r_aux {r_aux[2][1]:.2f} -> {r_aux[2][5]:.2f} per "
+            f"20k window by 120k, as its critic loss rose from {loss[2][2]:.3f} to "
+            f"{loss[2][5]:.3f})") in findings
+
+    critics = soft_bound.critics(folder)
+    excess, chunk = max(c.largest_excess() for c in critics)
+    (nearest,) = [c for c in critics if c.largest_excess() == (excess, chunk)]
+    assert (nearest.curriculum, nearest.seed) == ("rc", 0) and chunk * 1000 > switches[0]
+    assert f"RC-TD3 seed 0, {-excess:.1f} below it at chunk {chunk}, after its switch" in readme
+    rc = max(c.largest_excess(phase0=True)[0] for c in critics if c.curriculum == "rc")
+    assert f"the RC-TD3 critics stayed at least {-rc:.1f} under it" in readme
+    assert f"the three of PullCubeToolMO-v1's at least {-rc:.0f})" in findings
+    assert all(c.peak()[0] < 0 for c in critics if c.curriculum == "none")
 
 
 def test_the_finger_turn_td3_three_seed_runs_are_the_metrics():
@@ -766,7 +815,7 @@ def test_the_pendulum_and_fish_swim_td3_three_seed_runs_are_the_metrics():
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
-    ("PullCubeToolMO-v1", "TD3"): "cpu-2026-12-24-PullCubeToolMO-v1-td3-200k-1seed",
+    ("PullCubeToolMO-v1", "TD3"): "cpu-2026-12-24-PullCubeToolMO-v1-td3-200k-3seed",
     ("PullCubeMO-v1", "SAC"): "cpu-2026-12-24-PullCubeMO-v1-200k-3seed",
     ("PullCubeMO-v1", "TD3"): "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed",
     ("PickCubeMO-v1", "SAC"): "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
