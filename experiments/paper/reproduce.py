@@ -654,39 +654,42 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
     """(env, job, w_target) -> {"final": {metric: [per seed]}, "curves": ...},
     and the run directories with no metrics yet."""
     groups, missing = {}, []
-    for env in exp.envs:
-        for program in exp.programs():
-            run_dir = exp.run_dir(root, env, program.label)
-            if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
-                missing.append(run_dir)
-                continue
-            protocol = _protocol_steps(exp, env, program)
-            for one in read_runs(run_dir, exp.metrics).values():
-                job = (program.jobs[one["curriculum"]] if len(program.jobs) > 1
-                       else next(iter(program.jobs.values())))
-                g = groups.setdefault((env, job, one["w_target"]),
-                                      {"final": defaultdict(list), "curves": defaultdict(list),
-                                       "step": one["step"], "total": int(one["step"][-1]),
-                                       "protocol": protocol, "failed": [], "switch": [],
-                                       "annealing": []})
-                if one["failed_at"] is not None:
-                    g["failed"].append((one["seed"], one["failed_at"]))
-                if one["t_switch"] not in (None, 0):  # a curriculum run's
-                    g["switch"].append((one["seed"], one["t_switch"]))
-                    if one["t_switch"] > 0 and one["w_end"] is not None and \
-                            one["w_end"] < one["w_target"] - _W_TOL:
-                        g["annealing"].append((one["seed"], one["w_end"]))
-                for m in exp.metrics:
-                    g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
-                    g["curves"][m].append(one[m])
+    for env, program, run_dir in _program_runs(exp, root):
+        if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
+            missing.append(run_dir)
+            continue
+        protocol = _protocol_steps(exp, env, program)
+        for one in read_runs(run_dir, exp.metrics).values():
+            job = (program.jobs[one["curriculum"]] if len(program.jobs) > 1
+                   else next(iter(program.jobs.values())))
+            g = groups.setdefault((env, job, one["w_target"]),
+                                  {"final": defaultdict(list), "curves": defaultdict(list),
+                                   "step": one["step"], "total": int(one["step"][-1]),
+                                   "protocol": protocol, "failed": [], "switch": [],
+                                   "annealing": []})
+            if one["failed_at"] is not None:
+                g["failed"].append((one["seed"], one["failed_at"]))
+            if one["t_switch"] not in (None, 0):  # a curriculum run's
+                g["switch"].append((one["seed"], one["t_switch"]))
+                if one["t_switch"] > 0 and one["w_end"] is not None and \
+                        one["w_end"] < one["w_target"] - _W_TOL:
+                    g["annealing"].append((one["seed"], one["w_end"]))
+            for m in exp.metrics:
+                g["final"][m].append(final_value(one["step"], one[m], exp.last_steps))
+                g["curves"][m].append(one[m])
     return groups, missing
+
+
+def _program_runs(exp: Experiment, root: str):
+    """(env, program, run directory) of every program of ``exp`` under ``root``."""
+    return [(env, program, exp.run_dir(root, env, program.label))
+            for env in exp.envs for program in exp.programs()]
 
 
 def _program_dirs(exp: Experiment, root: str) -> list[str]:
     """The run directories of ``exp`` under ``root`` that hold metrics."""
-    return [d for env in exp.envs for program in exp.programs()
-            if os.path.exists(os.path.join(d := exp.run_dir(root, env, program.label),
-                                           "metrics.csv"))]
+    return [d for *_, d in _program_runs(exp, root)
+            if os.path.exists(os.path.join(d, "metrics.csv"))]
 
 
 def _protocol_steps(exp: Experiment, env: str, program: Program) -> int:
