@@ -812,6 +812,104 @@ def test_the_pendulum_and_fish_swim_td3_three_seed_runs_are_the_metrics():
     assert f"as TD3 ({mean['fish-swim']:.3f} ± " in findings
 
 
+
+BALL_FISH_TD3 = "h100-2026-12-25-ball_in_cup-fish-upright-td3-500k-3seed"
+
+
+def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
+    """The H100 ball_in_cup-catch / fish-upright TD3 README: the seed pairs,
+    when each run first held the catch, the switches, phase 0's upright fish
+    and large actions, the baseline's small ones, the guards set by each
+    seed's prefill, and the critics' nearest approach to their bound."""
+    readme = _text(os.path.join(RESULTS, BALL_FISH_TD3, "README.md"))
+    ball, fish = (_task_metrics(BALL_FISH_TD3, t) for t in ("ball_in_cup-catch", "fish-upright"))
+
+    def span(values, digits):
+        return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
+
+    def by_seed(values, jobs=("rc", "none")):
+        return ", ".join(" / ".join(values[j, s] for j in jobs) for s in range(3))
+
+    assert f"(RC-TD3 / TD3, seeds 0-2): {by_seed(_last_window(ball, 'r_w_target'))}." in readme
+    chunks = _by_run(ball, 1000, "r_base")
+    assert all((v[-50:] > 0.9).all() for v in chunks.values()) and len(chunks) == 6
+    passed = _first_pass(ball)
+    assert ("first passed 0.9 at {}k, {}k and {}k for TD3 and at {}k, {}k and {}k".format(
+        *(passed[m, s] // 1000 for m in ("none", "rc") for s in range(3)))) in readme
+    assert [passed["rc", s] < passed["none", s] for s in range(3)] == [True, True, False]
+    assert f"{(passed['rc', 2] - passed['none', 2]) // 1000}k later in the third" in readme
+    ball_switch = _switches(ball)
+    assert "switches fired at {}k, {}k and {}k".format(
+        *(ball_switch[s] // 1000 for s in range(3))) in readme
+    replayed = sorted(switch.replay(os.path.join(RESULTS, BALL_FISH_TD3, "ball_in_cup-catch")),
+                      key=lambda r: r.seed)
+    assert [r.longest_streak()[0] for r in replayed] == [10, 10, 10]
+    assert f"w reached 0.5 by {(max(ball_switch.values()) + 200_000) // 1000}k" in readme
+
+    last = {k: _last_window(fish, k) for k in ("r_base", "r_aux", "r_w_target")}
+    assert "r_base over the last 50k is {}, {} and {} by seed against TD3's {}, {} and {}".format(
+        *(last["r_base"][m, s] for m in ("rc", "none") for s in range(3))) in readme
+    base = _by_run(fish, 1000, "r_base")
+    up = {m: [int((base[m, s][-50:] > 0.9).sum()) for s in range(3)] for m in ("rc", "none")}
+    low = {m: [int((base[m, s][-50:] < 0.1).sum()) for s in range(3)] for m in ("rc", "none")}
+    assert ("it ended {}, {} and {} upright (r_base above 0.9) against TD3's {}, {} and {}, and "
+            "{}, {} and {} below 0.1 against TD3's {}, {} and {}").format(
+        *up["rc"], *up["none"], *low["rc"], *low["none"]) in readme
+    aux = {m: [float(last["r_aux"][m, s]) for s in range(3)] for m in ("rc", "none")}
+    assert f"Its r_aux is {span(aux['rc'], 3)} (TD3: {span(aux['none'], 3)})" in readme
+    pairs = by_seed(last["r_w_target"])
+    assert all(float(last["r_w_target"]["rc", s]) < float(last["r_w_target"]["none", s])
+               for s in range(3))
+    assert f"below TD3 in every seed pair: {pairs}." in readme
+    aux50 = _by_run(fish, 50_000, "r_aux")
+    base50 = _by_run(fish, 50_000, "r_base")
+    assert (f"(r_aux {span(np.concatenate([aux50['none', s][1:] for s in range(3)]), 2)} per "
+            f"50k window from 50k on) with r_base "
+            f"{span(np.concatenate([base50['none', s] for s in range(3)]), 2)} per 50k window"
+            ) in readme
+    prefill = [base["rc", s][:10].mean() for s in range(3)]
+    assert all(np.array_equal(base["rc", s][:10], base["none", s][:10]) for s in range(3))
+    below = sum(float(last["r_base"]["none", s]) < prefill[s] for s in range(3))
+    assert below == 2 and "below the random prefill's in two seeds" in readme
+    assert "(the first 10k steps: {:.3f}, {:.3f} and {:.3f} by seed)".format(*prefill) in readme
+    td3 = np.mean([float(v) for v in
+                   (_by_run(fish, 50_000, "r_w_target")["none", s][-1] for s in range(3))])
+    assert f"It is {0.76 - td3:.3f} below the paper's 0.76 ± 0.03" in readme
+    guard = [1.5 * p for p in prefill]
+    assert (f"({prefill[0]:.3f} and {prefill[2]:.3f} for seeds 0 and 2, so guards of "
+            f"{guard[0]:.2f} and {guard[2]:.2f}) or not ({prefill[1]:.3f} for seed 1, a guard "
+            f"of {guard[1]:.2f})") in readme
+    fish_switch = _switches(fish)
+    assert fish_switch == {0: -1, 1: 414_000, 2: -1}
+    ends = [fish_switch[s] // 1000 if fish_switch[s] > 0 else 500 for s in range(3)]
+    above = [100 * np.mean(base["rc", s][100:ends[s]] > guard[s]) for s in range(3)]
+    streaks = [r.longest_streak()[0] for r in sorted(
+        switch.replay(os.path.join(RESULTS, BALL_FISH_TD3, "fish-upright")), key=lambda r: r.seed)]
+    assert ("{:.0f} %, {:.0f} % and {:.0f} % of the chunks were above the guard; the longest "
+            "streaks were {}, {} and {} chunks").format(*above, *streaks) in readme
+    rc50 = {s: ", ".join(f"{v:.3f}" for v in base50["rc", s][-3:]) for s in (0, 2)}
+    assert f"(r_base {rc50[0]} over the last three 50k windows)" in readme
+    assert f"seed 2 levelled off ({rc50[2]}) below its guard" in readme
+    w_end = _by_run(fish, 1000, "w")["rc", 1][-1]
+    assert f"switched at 414k and ended at w = {w_end:.3f}" in readme
+    for task, words in (("ball_in_cup-catch", "the closest is {:.1f} below it (RC-TD3 seed {} at "
+                                              "chunk {} on ball_in_cup-catch)"),
+                        ("fish-upright", "on fish-upright {:.1f} below it (RC-TD3 seed {} at "
+                                         "chunk {})")):
+        top, chunk, curriculum, seed = max(
+            (*c.largest_excess(), c.curriculum, c.seed)
+            for c in soft_bound.critics(os.path.join(RESULTS, BALL_FISH_TD3, task)))
+        assert curriculum == "rc" and top < 0
+        assert words.format(-top, seed, chunk) in readme
+    findings = _text(FINDINGS)
+    assert "and RC-TD3's phase 0 before TD3 in two of three" in findings
+    fish_base = {m: [float(last["r_base"][m, s]) for s in range(3)] for m in ("rc", "none")}
+    assert (f"(r_base {span(fish_base['rc'], 3)} against {span(fish_base['none'], 3)}), but only "
+            f"seed 1 switched (at 414k)") in findings
+    assert (f"0.68 and 0.85 for seeds 0 and 2, 0.13 for seed 1" in findings
+            and f"{guard[0]:.2f} {guard[2]:.2f} {guard[1]:.2f}" == "0.68 0.85 0.13")
+    assert "two of the three fish-upright RC-TD3 seeds (H100" in findings
+
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
