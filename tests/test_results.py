@@ -906,9 +906,10 @@ def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
     fish_base = {m: [float(last["r_base"][m, s]) for s in range(3)] for m in ("rc", "none")}
     assert (f"(r_base {span(fish_base['rc'], 3)} against {span(fish_base['none'], 3)}), but only "
             f"seed 1 switched (at 414k)") in findings
-    assert (f"0.68 and 0.85 for seeds 0 and 2, 0.13 for seed 1" in findings
-            and f"{guard[0]:.2f} {guard[2]:.2f} {guard[1]:.2f}" == "0.68 0.85 0.13")
+    assert (f"{guard[0]:.2f} and {guard[2]:.2f} for seeds 0 and 2, {guard[1]:.2f} for seed 1"
+            in findings)
     assert "two of the three fish-upright RC-TD3 seeds (H100" in findings
+
 
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
