@@ -5,6 +5,7 @@ import csv
 import dataclasses
 import os
 import re
+import shutil
 
 import jax
 import numpy as np
@@ -284,6 +285,88 @@ def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path,
     assert (f"- probe-action/RC-SAC: 2 processes (a start and 1 resume); "
             f"1 x cpu: cpu; {usable_cpus()} CPU cores; jax {jax.__version__}; flax ") in text
 
+
+
+def test_seed_parts_train_one_seed_each_and_report_as_the_whole_program(tmp_path, capsys):
+    """``run --seed 0 1``: a program per seed in ``<program>/seed<K>/``; the
+    report gathers them into the cells one program of both seeds fills, with
+    the same numbers (each run is its seed's run, whatever else is vmapped)."""
+    exp = reproduce.Experiment(
+        name="parts", title="Parts", envs=("probe-action",),
+        jobs={"SAC": ("curriculum=none",), "RC-SAC": ("curriculum=rc",)},
+        common=("seeds=3", "switch=fixed", "t_fixed=200", *TINY), smooth=5, last_steps=200)
+    parts, whole = str(tmp_path / "parts"), str(tmp_path / "whole")
+    program = exp.run_dir(parts, "probe-action", "SAC+RC-SAC")
+    assert [d for d, _ in reproduce.commands(exp, parts, ["total_steps=300"], seeds=[0, 1])] \
+        == [os.path.join(program, "seed0"), os.path.join(program, "seed1")]
+    assert reproduce.run(exp, parts, ["total_steps=300"], seeds=[0, 1]) == 0
+    for k in (0, 1):
+        with open(os.path.join(program, f"seed{k}", "config.yaml")) as f:
+            config = yaml.safe_load(f)
+        assert (config["seed"], config["seeds"]) == (k, 1)
+    capsys.readouterr()
+    assert reproduce.run(exp, parts, ["total_steps=300"], seeds=[1]) == 0
+    assert capsys.readouterr().out.strip() == f"done already: {program}/seed1"
+    assert reproduce.run(exp, whole, ["total_steps=300", "seeds=2"]) == 0
+    gathered, joint = (open(reproduce.report(exp, root)).read() for root in (parts, whole))
+    assert "seeds per cell: 2." in gathered
+    for metric in ("r_base", "r_w_target"):
+        table = _tables_of(gathered)[metric]
+        assert table == _tables_of(joint)[metric] and "± " in table
+    assert "- probe-action/SAC+RC-SAC/seed0: 1 process;" in gathered
+    assert "- probe-action/SAC+RC-SAC/seed1: 1 process;" in gathered
+    # --seed sets the seeds itself.
+    with pytest.raises(reproduce.ReproduceError, match="drop seed= and seeds= from --set"):
+        reproduce.commands(exp, parts, ["seeds=2"], seeds=[0])
+    with pytest.raises(reproduce.ReproduceError, match=r"--seed \[1, 1\] must be distinct"):
+        reproduce.commands(exp, parts, [], seeds=[1, 1])
+
+
+def _tables_of(report: str) -> dict:
+    """The report's table under each ``## metric`` heading."""
+    return {part.split("\n", 1)[0]: "\n".join(
+        line for line in part.splitlines() if line.startswith("|"))
+        for part in report.split("## ")[1:]}
+
+
+def test_seed_parts_of_one_cell_must_differ_only_in_their_seeds(tmp_path):
+    exp = reproduce.Experiment(name="mixed", title="Mixed", envs=("walker-run",),
+                               jobs={"A": ()}, metrics=("r_base",), last_steps=1000)
+    program = exp.run_dir(str(tmp_path), "walker-run", "A")
+
+    def part(name, seed, chunks=2, **config):
+        _write_run(os.path.join(program, name), [
+            {"chunk": c, "step": 1000 * c, "run": 0, "seed": seed, "w_target": 0.5,
+             "r_base": float(seed)} for c in range(1, chunks + 1)])
+        with open(os.path.join(program, name, "config.yaml"), "w") as f:
+            yaml.safe_dump({"total_steps": 1000 * chunks, "seed": seed, "lr_critic": 3e-4,
+                            "run_dir": os.path.join(program, name), **config}, f)
+
+    part("seed0", 0)
+    part("seed1", 1, checkpoint_every=7)  # where and how often it saved: no matter
+    groups, _ = reproduce.collect(exp, str(tmp_path))
+    assert groups["walker-run", "A", 0.5]["final"]["r_base"] == [0.0, 1.0]
+    part("seed2", 2, lr_critic=1e-3)
+    with pytest.raises(reproduce.ReproduceError,
+                       match=r"seed2 and .*seed0 are parts of one program but differ in "
+                             r"lr_critic \(0\.001 against 0\.0003\)"):
+        reproduce.collect(exp, str(tmp_path))
+    shutil.rmtree(os.path.join(program, "seed2"))
+    part("seed3", 3, chunks=3)
+    with pytest.raises(reproduce.ReproduceError, match="differ in total_steps"):
+        reproduce.collect(exp, str(tmp_path))
+    shutil.rmtree(os.path.join(program, "seed3"))
+    part("seed4", 4, chunks=1, total_steps=2000)  # configured alike, but unfinished
+    with pytest.raises(reproduce.ReproduceError,
+                       match=r"seed4 logged 1 chunks to step 1,000 and its other seeds 2 to "
+                             r"2,000; a cell's seeds must log the same chunks"):
+        reproduce.collect(exp, str(tmp_path))
+    shutil.rmtree(os.path.join(program, "seed4"))
+    part("seed10", 1)  # a seed logged twice
+    with pytest.raises(reproduce.ReproduceError,
+                       match=r"walker-run A w_target 0.5: seed 1 is in both .*seed1 and "
+                             r".*seed10"):
+        reproduce.collect(exp, str(tmp_path))
 
 def test_made_with_names_what_the_record_misses_and_each_value_once(tmp_path):
     run_dir = str(tmp_path)

@@ -28,14 +28,18 @@ FOLDERS = sorted(d for d in os.listdir(RESULTS)
 
 def _programs(folder: str):
     """(experiment, env, program directory, metrics file) of every program the
-    folder holds, read from the run_dir its config.yaml was trained with."""
+    folder holds, read from the run_dir its config.yaml was trained with; a
+    seed part of a program (``reproduce run --seed``) is ``<program>/seed<K>``."""
     out = []
-    for where, _, files in os.walk(os.path.join(RESULTS, folder)):
+    for where, _, files in sorted(os.walk(os.path.join(RESULTS, folder))):
         if "config.yaml" not in files:
             continue
         with open(os.path.join(where, "config.yaml")) as f:
             run_dir = yaml.safe_load(f)["run_dir"]
-        exp, env, program = os.path.normpath(run_dir).split(os.sep)[-3:]
+        names = os.path.normpath(run_dir).split(os.sep)
+        part = names.pop() if re.fullmatch(r"seed\d+", names[-1]) else None
+        exp, env, program = names[-3:]
+        program = os.path.join(program, part) if part else program
         metrics = next(os.path.join(where, m) for m in ("metrics.csv", "metrics.csv.gz")
                        if m in files)
         out.append((exp, env, program, metrics))
@@ -62,7 +66,7 @@ def _staged(folder: str, root) -> reproduce.Experiment:
         for kept in ("config.yaml", "provenance.yaml"):  # the report's "Made with"
             if os.path.exists(beside := os.path.join(os.path.dirname(metrics), kept)):
                 shutil.copy(beside, dst / kept)
-    dirs = {program for _, _, program, _ in programs}
+    dirs = {program.split(os.sep)[0] for _, _, program, _ in programs}
     labels = [p.label for p in exp.programs()
               if os.path.basename(exp.run_dir("", "", p.label)) in dirs]
     assert len(labels) == len(dirs), f"{folder}: a program directory names no program of {name}"

@@ -13,8 +13,13 @@ program (its seeds and ``w_target`` values vmapped inside), in
 interrupted one resumed, so ``run`` may simply be started again. Jobs that
 differ only in their curriculum (SAC and RC-SAC) are one program,
 ``curriculum=[none,rc]``, in ``<env>/SAC+RC-SAC/``: one compile trains both.
+``run --seed K ...`` trains each seed K as a program of its own, in
+``<env>/<program>/seed<K>/``: short programs that each finish between two stops
+(a ManiSkill3 resume starts fresh episodes, so a run stopped and resumed is not
+the run one process trains; ``docs/maniskill.md``), gathered over days.
 
-``report`` reads those run directories and writes ``report.md`` (per run the
+``report`` reads those run directories (a program's ``seed<K>/`` parts are
+its cells' seeds too) and writes ``report.md`` (per run the
 mean of each metric over its last 50k training steps, then mean ± std over
 seeds, as the paper's tables) and one PNG of curves per metric (the mean over
 seeds, Savitzky-Golay smoothed as the paper's figures, over the paper's window
@@ -228,30 +233,52 @@ def _checkpointed(run_dir: str) -> bool:
     return os.path.isdir(path) and any(name.isdigit() for name in os.listdir(path))
 
 
-def commands(exp: Experiment, root: str, extra=()) -> list[tuple[str, list[str] | None]]:
+def _seed_parts(seeds) -> list[tuple[str, list[str]]]:
+    """(part directory, overrides) per seed of ``run --seed``: one seed each."""
+    if seeds is None:
+        return [("", [])]
+    if not seeds or any(isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in seeds) \
+            or len(set(seeds)) < len(seeds):
+        raise ReproduceError(f"--seed {seeds!r} must be distinct integers >= 0")
+    return [(f"seed{k}", [f"seed={k}", "seeds=1"]) for k in seeds]
+
+
+def commands(exp: Experiment, root: str, extra=(),
+             seeds=None) -> list[tuple[str, list[str] | None]]:
     """(run_dir, rcjax.train arguments) per program; None where it has finished.
+    With ``seeds``, each of them is a program of its own in ``<run_dir>/seed<K>``.
     A started program is resumed with those of ``extra`` a resume takes (it
     may be lengthened); one that stopped before its first checkpoint (it
     failed while starting, say) has nothing to resume and starts afresh."""
+    if seeds is not None and any(a.split("=", 1)[0] in ("seed", "seeds") for a in extra):
+        raise ReproduceError("--seed gives each program one seed; drop seed= and seeds= "
+                             "from --set")
+    parts = _seed_parts(seeds)
     out = []
     for env in exp.envs:
         for program in exp.programs():
-            run_dir = exp.run_dir(root, env, program.label)
-            if not os.path.exists(os.path.join(run_dir, "config.yaml")) or \
-                    not _checkpointed(run_dir):
-                out.append((run_dir, [*exp.program_overrides(env, program, extra),
-                                      f"run_dir={run_dir}"]))
-                continue
-            resume = [f"resume={run_dir}", *filter(_resumable, extra)]
-            total = next((int(a.split("=", 1)[1]) for a in resume if a.startswith("total_steps=")),
-                         _total_steps(run_dir))
-            out.append((run_dir, None if _last_step(run_dir) >= total else resume))
+            for part, one_seed in parts:
+                out.append(_command(exp, root, env, program, part, [*extra, *one_seed]))
     return out
 
 
+def _command(exp: Experiment, root: str, env: str, program: Program, part: str,
+             extra) -> tuple[str, list[str] | None]:
+    """``commands``' entry for one program (or seed part of one)."""
+    run_dir = exp.run_dir(root, env, program.label)
+    run_dir = os.path.join(run_dir, part) if part else run_dir
+    if not os.path.exists(os.path.join(run_dir, "config.yaml")) or not _checkpointed(run_dir):
+        return run_dir, [*exp.program_overrides(env, program, extra), f"run_dir={run_dir}"]
+    resume = [f"resume={run_dir}", *filter(_resumable, extra)]
+    total = next((int(a.split("=", 1)[1]) for a in resume if a.startswith("total_steps=")),
+                 _total_steps(run_dir))
+    return run_dir, None if _last_step(run_dir) >= total else resume
+
+
 def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int = 1,
-        progress_every: float = PROGRESS_EVERY) -> int:
-    """Trains every unfinished program, ``jobs`` at a time (each its own process;
+        progress_every: float = PROGRESS_EVERY, seeds=None) -> int:
+    """Trains every unfinished program (with ``seeds``, one per seed and
+    program, ``commands``), ``jobs`` at a time (each its own process;
     with several, each one's output goes to ``<run_dir>/output.log`` and a
     line every ``progress_every`` seconds gives each running program's
     steps), after printing the estimated wall time; returns how many did not
@@ -263,7 +290,7 @@ def run(exp: Experiment, root: str, extra=(), dry_run: bool = False, jobs: int =
         raise ReproduceError(f"--jobs {jobs!r} must be an integer >= 1")
     kept = [a for a in extra if not _resumable(a)]
     todo = []
-    for run_dir, args in commands(exp, root, extra):
+    for run_dir, args in commands(exp, root, extra, seeds):
         if args is None:
             print(f"done already: {run_dir}", flush=True)
             continue
@@ -653,11 +680,14 @@ def smooth(y: np.ndarray, window: int) -> np.ndarray:
 def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
     """(env, job, w_target) -> {"final": {metric: [per seed]}, "curves": ...},
     and the run directories with no metrics yet."""
-    groups, missing = {}, []
+    groups, missing, firsts = {}, [], {}
     for env, program, run_dir in _program_runs(exp, root):
         if not os.path.exists(os.path.join(run_dir, "metrics.csv")):
             missing.append(run_dir)
             continue
+        first = firsts.setdefault((env, program.label), run_dir)
+        if first != run_dir:
+            _same_but_seeds(run_dir, first)
         protocol = _protocol_steps(exp, env, program)
         for one in read_runs(run_dir, exp.metrics).values():
             job = (program.jobs[one["curriculum"]] if len(program.jobs) > 1
@@ -666,7 +696,17 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
                                   {"final": defaultdict(list), "curves": defaultdict(list),
                                    "step": one["step"], "total": int(one["step"][-1]),
                                    "protocol": protocol, "failed": [], "switch": [],
-                                   "annealing": []})
+                                   "annealing": [], "seeds": {}})
+            if one["seed"] in g["seeds"] or not np.array_equal(one["step"], g["step"]):
+                twice = one["seed"] in g["seeds"]
+                raise ReproduceError(
+                    f"{env} {job} w_target {one['w_target']:g}: "
+                    + (f"seed {one['seed']} is in both {g['seeds'].get(one['seed'])} and "
+                       f"{run_dir}" if twice else
+                       f"{run_dir} logged {len(one['step'])} chunks to step "
+                       f"{int(one['step'][-1]):,} and its other seeds {len(g['step'])} to "
+                       f"{g['total']:,}; a cell's seeds must log the same chunks"))
+            g["seeds"][one["seed"]] = run_dir
             if one["failed_at"] is not None:
                 g["failed"].append((one["seed"], one["failed_at"]))
             if one["t_switch"] not in (None, 0):  # a curriculum run's
@@ -680,10 +720,42 @@ def collect(exp: Experiment, root: str) -> tuple[dict, list[str]]:
     return groups, missing
 
 
+_PART = re.compile(r"seed(\d+)")
+# What may differ between the programs whose runs one cell gathers.
+_PART_KEYS = {"seed", "seeds", "run_dir", "resume", "checkpoint_every", "compile_cache",
+              "progress", "tensorboard", "physics_workers"}
+
+
 def _program_runs(exp: Experiment, root: str):
-    """(env, program, run directory) of every program of ``exp`` under ``root``."""
-    return [(env, program, exp.run_dir(root, env, program.label))
-            for env in exp.envs for program in exp.programs()]
+    """(env, program, run directory) of every program of ``exp`` under ``root``:
+    the program's directory, or where ``run --seed`` trained parts of it, those
+    (``seed<K>/``, by K) and the directory itself where it holds metrics too."""
+    out = []
+    for env in exp.envs:
+        for program in exp.programs():
+            run_dir = exp.run_dir(root, env, program.label)
+            parts = sorted((int(m.group(1)), os.path.join(run_dir, name))
+                           for name in (os.listdir(run_dir) if os.path.isdir(run_dir) else ())
+                           if (m := _PART.fullmatch(name)))
+            whole = not parts or os.path.exists(os.path.join(run_dir, "metrics.csv"))
+            out += [(env, program, d) for d in [run_dir] * whole + [d for _, d in parts]]
+    return out
+
+
+def _same_but_seeds(run_dir: str, first: str) -> None:
+    """Raises unless the programs in ``run_dir`` and ``first`` (seed parts of one
+    program) were configured alike but for their seeds and where they ran."""
+    def config(d):
+        with open(os.path.join(d, "config.yaml")) as f:
+            return {k: v for k, v in yaml.safe_load(f).items() if k not in _PART_KEYS}
+
+    mine, theirs = config(run_dir), config(first)
+    for key in sorted(set(mine) | set(theirs)):
+        if mine.get(key) != theirs.get(key):
+            raise ReproduceError(
+                f"{run_dir} and {first} are parts of one program but differ in {key} "
+                f"({mine.get(key)!r} against {theirs.get(key)!r}); parts may differ only in "
+                f"{', '.join(sorted(_PART_KEYS))}")
 
 
 def _program_dirs(exp: Experiment, root: str) -> list[str]:
@@ -907,6 +979,9 @@ def main(argv=None) -> int:
                            help="rcjax.train overrides for every job (e.g. total_steps=200000)")
             s.add_argument("--jobs", type=int, default=1,
                            help="programs in flight at once, each its own process")
+            s.add_argument("--seed", type=int, nargs="+", default=None, metavar="K",
+                           help="train each seed K as a program of its own, in "
+                                "<program>/seed<K>/ (report gathers them)")
             s.add_argument("--dry-run", action="store_true")
     args = p.parse_args(argv)
     try:
@@ -916,7 +991,8 @@ def main(argv=None) -> int:
             return 0
         exp = subset(load(args.experiment), args.env, args.only)
         if args.cmd == "run":
-            return 1 if run(exp, args.root, args.set, args.dry_run, args.jobs) else 0
+            return 1 if run(exp, args.root, args.set, args.dry_run, args.jobs,
+                            seeds=args.seed) else 0
         print(report(exp, args.root))
         return 0
     except ReproduceError as e:
