@@ -4,9 +4,12 @@
 trained the run: the first start and each resume (a resume may run on
 another machine). Each entry names the chunk it started from, the time, the
 packages that set the numbers (JAX, the networks and optimiser, the physics)
-with their versions, the devices, and the host's CPU count with how many of
-those cores the process could use, so that a result can say what made it
-without anyone having written it down.
+with their versions, the devices, and the host's CPU (its model, and its
+count with how many of those cores the process could use), so that a result
+can say what made it without anyone having written it down. Two CPUs that
+share a model name ("AMD EPYC") may differ in generation and vector width,
+which change both the pace and the last bits of XLA's float arithmetic, so
+the record keeps the family, model and widest vector extension too.
 """
 
 from __future__ import annotations
@@ -41,6 +44,35 @@ def versions(packages=PACKAGES) -> dict[str, str]:
     return out
 
 
+# The widest vector extension names which kernels XLA's CPU backend can use.
+_VECTOR = ("avx512f", "avx2", "avx", "sse4_2", "asimd")
+
+
+def cpu_model(path: str = "/proc/cpuinfo") -> str | None:
+    """The first CPU's model name, family and model numbers and widest vector
+    extension, read from Linux's ``/proc/cpuinfo`` (None where there is none):
+    "AMD EPYC (family 25, model 1; avx2)"."""
+    try:
+        with open(path) as f:
+            first = f.read().split("\n\n", 1)[0]
+    except OSError:
+        return None
+    fields = {}
+    for line in first.splitlines():
+        key, sep, value = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip(), value.strip())
+    name = fields.get("model name") or fields.get("Model") or fields.get("CPU part")
+    if not name:
+        return None
+    flags = set((fields.get("flags") or fields.get("Features") or "").split())
+    numbers = ", ".join(f"{k} {fields[k]}" for k in ("cpu family", "model") if k in fields)
+    numbers = numbers.replace("cpu family", "family")
+    widest = next((v for v in _VECTOR if v in flags), None)
+    detail = "; ".join(x for x in (numbers, widest) if x)
+    return f"{name} ({detail})" if detail else name
+
+
 def entry(devices, chunk: int) -> dict:
     """One process's record: it trained from ``chunk`` on ``devices``."""
     return {
@@ -49,7 +81,7 @@ def entry(devices, chunk: int) -> dict:
         "python": platform.python_version(),
         "packages": versions(),
         "devices": [f"{d.platform}: {d.device_kind}" for d in devices],
-        "host": {"machine": platform.machine(), "cpu_count": os.cpu_count(),
+        "host": {"machine": platform.machine(), "cpu": cpu_model(), "cpu_count": os.cpu_count(),
                  "cpus_usable": host.usable_cpus(), "system": sys.platform},
     }
 

@@ -44,3 +44,35 @@ def test_the_cores_counted_are_the_ones_the_process_may_use(monkeypatch):
     assert reproduce._worker_share("mujoco", [], 1) == []
     entry = provenance.entry(CPU, 0)
     assert (entry["host"]["cpu_count"], entry["host"]["cpus_usable"]) == (8, 3)
+
+
+AMD = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 25
+model\t\t: 1
+model name\t: AMD EPYC
+flags\t\t: fpu sse4_2 avx avx2 fma
+
+processor\t: 1
+model name\t: Another CPU
+flags\t\t: avx512f
+"""
+ARM = """processor\t: 0
+BogoMIPS\t: 50.00
+Features\t: fp asimd evtstrm
+CPU part\t: 0xd0c
+"""
+
+
+def test_the_cpu_model_names_its_generation_and_vector_width(tmp_path):
+    # Two machines both called "AMD EPYC" differ in family/model and in AVX-512,
+    # which set XLA's CPU kernels: the record tells them apart.
+    for text, want in ((AMD, "AMD EPYC (family 25, model 1; avx2)"),
+                       (AMD.replace("avx2 fma", "avx2 avx512f"),
+                        "AMD EPYC (family 25, model 1; avx512f)"),
+                       (ARM, "0xd0c (asimd)"), ("processor\t: 0\n", None)):
+        (tmp_path / "cpuinfo").write_text(text)
+        assert provenance.cpu_model(str(tmp_path / "cpuinfo")) == want
+    assert provenance.cpu_model(str(tmp_path / "missing")) is None
+    host = provenance.entry(CPU, 0)["host"]
+    assert host["cpu"] == provenance.cpu_model()

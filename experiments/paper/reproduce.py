@@ -852,8 +852,8 @@ _MADE_WITH = ("jax", "flax", "mujoco", "mani_skill")
 
 def made_with(run_dir: str) -> str | None:
     """What trained ``run_dir``, from its ``provenance.yaml`` (None without
-    one): how many processes from which step, their devices and usable
-    cores, and the versions of :data:`_MADE_WITH`, each value once."""
+    one): how many processes from which step, their devices, usable cores
+    and CPU model, and the versions of :data:`_MADE_WITH`, each value once."""
     entries = provenance.read(run_dir)
     if not entries:
         return None
@@ -874,6 +874,8 @@ def made_with(run_dir: str) -> str | None:
              once(f"{len(e['devices'])} x {once(e['devices'])}" for e in entries),
              once(e["host"].get("cpus_usable", e["host"]["cpu_count"]) for e in entries)
              + " CPU cores"]
+    if any(e["host"].get("cpu") for e in entries):  # older records lack it
+        parts.append("CPU " + once(e["host"].get("cpu") or "not recorded" for e in entries))
     for name in _MADE_WITH:
         if any(name in e["packages"] for e in entries):
             parts.append(name + " " + once(e["packages"][name] for e in entries
