@@ -292,7 +292,8 @@ def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path,
 def test_seed_parts_train_one_seed_each_and_report_as_the_whole_program(tmp_path, capsys):
     """``run --seed 0 1``: a program per seed in ``<program>/seed<K>/``; the
     report gathers them into the cells one program of both seeds fills, with
-    the same numbers (each run is its seed's run, whatever else is vmapped)."""
+    the same numbers to its 3 decimals on this short probe (a run of a
+    program of another size equals it to float32 rounding, README "Sweeps")."""
     exp = reproduce.Experiment(
         name="parts", title="Parts", envs=("probe-action",),
         jobs={"SAC": ("curriculum=none",), "RC-SAC": ("curriculum=rc",)},

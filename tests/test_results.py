@@ -532,6 +532,36 @@ def test_the_pickcube_td3_tau_probe_is_its_metrics():
     assert "critic loss {} over 90k-100k, then {}, {}, {} and {}".format(*loss[9:]) in readme
 
 
+
+def test_the_pickcube_td3_seed_0_rerun_on_another_host_matches_through_the_prefill_only():
+    """The README's "Sweeps": the one-seed PickCubeMO-v1 TD3 program, run
+    again with its config on another 2-core host, logged the same rows
+    through the prefill's 10 chunks (the env's numbers) and differed from the
+    first learning chunk on, by 1e-6 to 2e-4 (relative) in its losses and
+    mean Q."""
+    keys = ("critic_loss", "actor_loss", "q_mean")
+    with open_metrics(os.path.join(DIAGNOSTICS, "pickcube_td3_seed0_rerun_cpu.csv.gz")) as f:
+        rerun = list(csv.DictReader(f))
+    committed = os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
+                             "metrics.csv")
+    with open_metrics(committed) as f:
+        first = list(csv.DictReader(f))[:len(rerun)]
+    with open(os.path.join(DIAGNOSTICS, "pickcube_td3_seed0_rerun_cpu.yaml")) as f:
+        config = yaml.safe_load(f)
+    with open(os.path.join(os.path.dirname(committed), "config.yaml")) as f:
+        assert {k: v for k, v in yaml.safe_load(f).items() if k != "run_dir"} == \
+            {k: v for k, v in config.items() if k != "run_dir"}
+    prefill = config["prefill_steps"] // config["chunk_steps"]
+    assert [r for r in rerun if int(r["chunk"]) <= prefill] == \
+        [r for r in first if int(r["chunk"]) <= prefill] and prefill == 10
+    learning = [(a, b) for a, b in zip(rerun, first) if int(a["chunk"]) == prefill + 1]
+    assert len(learning) == 2 and all(a["r_base"] == b["r_base"] for a, b in learning)
+    rel = [abs(float(a[k]) - float(b[k])) / abs(float(b[k])) for a, b in learning for k in keys]
+    assert 1e-6 <= min(rel) and max(rel) <= 2e-4 and f"{max(rel):.0e}" == "2e-04"
+    readme = _text(os.path.join(REPO, "README.md"))
+    assert (f"logged the same {prefill} prefill chunks and differed from its first learning "
+            f"chunk on (by 1e-6 to 2e-4, relative,") in readme
+
 def test_the_reacher_td3_three_seed_pairs_are_the_metrics():
     """The H200 reacher TD3 README and the findings' bullets: per-seed
     pairs, when r_base first held 0.9, reacher-hard's reached episodes, the
