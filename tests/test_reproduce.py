@@ -285,7 +285,7 @@ def test_run_trains_skips_what_is_done_resumes_what_is_not_and_reports(tmp_path,
     # What trained it, from provenance.yaml: the start and the resume.
     cpu = f"CPU {provenance.cpu_model()}; " if provenance.cpu_model() else ""
     assert (f"- probe-action/RC-SAC: 2 processes (a start and 1 resume); "
-            f"1 x cpu: cpu; {usable_cpus()} CPU cores; {cpu}jax {jax.__version__}; flax ") in text
+            f"1 x cpu; {usable_cpus()} CPU cores; {cpu}jax {jax.__version__}; flax ") in text
 
 
 
@@ -383,7 +383,7 @@ def test_made_with_names_what_the_record_misses_and_each_value_once(tmp_path):
         [dict(gpu, from_chunk=120), dict(gpu, from_chunk=144), dict(cpu, from_chunk=160)]))
     assert reproduce.made_with(run_dir) == (
         "3 processes from step 120,000 (the steps before it: not recorded); "
-        "1 x gpu: NVIDIA H200, 1 x cpu: cpu; 16, 2 CPU cores; jax 0.11.0, 0.10.2; mujoco 3.3.1; "
+        "1 x gpu: NVIDIA H200, 1 x cpu; 16, 2 CPU cores; jax 0.11.0, 0.10.2; mujoco 3.3.1; "
         "mani_skill 3.0.1")
     # The CPU's model where a process recorded it.
     epyc = dict(cpu, host={"cpu_count": 2, "cpus_usable": 2,
@@ -391,7 +391,7 @@ def test_made_with_names_what_the_record_misses_and_each_value_once(tmp_path):
     (tmp_path / "provenance.yaml").write_text(yaml.safe_dump(
         [dict(cpu, from_chunk=0), dict(epyc, from_chunk=50)]))
     assert reproduce.made_with(run_dir) == (
-        "2 processes (a start and 1 resume); 1 x cpu: cpu; 2 CPU cores; "
+        "2 processes (a start and 1 resume); 1 x cpu; 2 CPU cores; "
         "CPU not recorded, AMD EPYC (family 25, model 1; avx2); jax 0.10.2; mujoco 3.3.1; "
         "mani_skill 3.0.1")
 

@@ -850,6 +850,12 @@ def plot(exp: Experiment, groups: dict, metric: str, path: str) -> bool:
 _MADE_WITH = ("jax", "flax", "mujoco", "mani_skill")
 
 
+def _device(name: str) -> str:
+    """A recorded device as the report names it: "gpu: NVIDIA H100 80GB HBM3",
+    and "cpu" for JAX's CPU device (its kind is "cpu" too)."""
+    return "cpu" if name == "cpu: cpu" else name
+
+
 def made_with(run_dir: str) -> str | None:
     """What trained ``run_dir``, from its ``provenance.yaml`` (None without
     one): how many processes from which step, their devices, usable cores
@@ -871,7 +877,7 @@ def made_with(run_dir: str) -> str | None:
     elif n > 1:
         processes += f" (a start and {n - 1} resume{'s' if n > 2 else ''})"
     parts = [processes,
-             once(f"{len(e['devices'])} x {once(e['devices'])}" for e in entries),
+             once(f"{len(e['devices'])} x {once(map(_device, e['devices']))}" for e in entries),
              once(e["host"].get("cpus_usable", e["host"]["cpu_count"]) for e in entries)
              + " CPU cores"]
     if any(e["host"].get("cpu") for e in entries):  # older records lack it
