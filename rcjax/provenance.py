@@ -66,8 +66,8 @@ def cpu_model(path: str = "/proc/cpuinfo") -> str | None:
     if not name:
         return None
     flags = set((fields.get("flags") or fields.get("Features") or "").split())
-    numbers = ", ".join(f"{k} {fields[k]}" for k in ("cpu family", "model") if k in fields)
-    numbers = numbers.replace("cpu family", "family")
+    numbers = ", ".join(f"{label} {fields[key]}" for key, label in
+                        (("cpu family", "family"), ("model", "model")) if key in fields)
     widest = next((v for v in _VECTOR if v in flags), None)
     detail = "; ".join(x for x in (numbers, widest) if x)
     return f"{name} ({detail})" if detail else name
