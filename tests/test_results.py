@@ -958,9 +958,15 @@ MANISKILL_CELLS = {
 }
 
 
-def _cell_metrics(task: str, algo: str) -> str:
-    ((*_, metrics),) = _programs(MANISKILL_CELLS[task, algo])
-    return metrics
+def _cell_metrics(task: str, algo: str) -> list[str]:
+    """The metrics of a cell's program, or of each of its seed parts."""
+    return [metrics for *_, metrics in _programs(MANISKILL_CELLS[task, algo])]
+
+
+def _cell_last_window(task: str, algo: str, key: str) -> dict:
+    """``_last_window`` over every program of the cell (its seeds apart)."""
+    return {run: value for path in _cell_metrics(task, algo)
+            for run, value in _last_window(path, key).items()}
 
 
 def test_the_maniskill_table_is_the_metrics():
@@ -970,14 +976,15 @@ def test_the_maniskill_table_is_the_metrics():
     findings, readme = _text(FINDINGS), _text(os.path.join(REPO, "README.md"))
     final_w, switches = [], {}
     for task, algo in MANISKILL_CELLS:
-        path = _cell_metrics(task, algo)
-        score = _last_window(path, "r_w_target")
+        paths = _cell_metrics(task, algo)
+        score = _cell_last_window(task, algo, "r_w_target")
         seeds = sorted({s for _, s in score})
         assert all(float(score["rc", s]) < float(score["none", s]) for s in seeds), (task, algo)
-        final_w += [float(row["w"]) for row, _ in windows(path, 50_000).values()
+        final_w += [float(row["w"]) for path in paths for row, _ in windows(path, 50_000).values()
                     if row["curriculum"] == "rc"]
-        switches[task, algo] = ", ".join(f"{t // 1000}k" if t >= 0 else "never"
-                                         for t in _switches(path).values())
+        switch_at = {s: t for path in paths for s, t in _switches(path).items()}
+        switches[task, algo] = ", ".join(f"{switch_at[s] // 1000}k" if switch_at[s] >= 0
+                                         else "never" for s in sorted(switch_at))
         assert f"| {task} (0.25) | {algo} | 200k, {len(seeds)}, CPU |" in readme
     assert max(final_w) == pytest.approx(0.12, abs=0.005)
     assert "(w at most 0.12 of the target 0.25)" in findings
@@ -988,9 +995,9 @@ def test_the_maniskill_table_is_the_metrics():
             continue
         assert f" | RC-SAC {switches[task, 'SAC']}; RC-TD3 {switches[task, 'TD3']} |" in findings
     success = [float(v) for a in ("SAC", "TD3")
-               for v in _last_window(_cell_metrics("PickCubeMO-v1", a), "success_rate").values()]
+               for v in _cell_last_window("PickCubeMO-v1", a, "success_rate").values()]
     assert max(success) == 0.001
-    base = {a: _last_window(_cell_metrics("PickCubeMO-v1", a), "r_base") for a in ("SAC", "TD3")}
+    base = {a: _cell_last_window("PickCubeMO-v1", a, "r_base") for a in ("SAC", "TD3")}
     assert (f"(0.260 over the last 50k; SAC {base['SAC']['none', 0]}, RC-SAC "
             f"{base['SAC']['rc', 0]}, TD3 {base['TD3']['none', 0]})") in findings
     assert base["TD3"]["rc", 0] == "0.260"
