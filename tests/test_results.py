@@ -945,6 +945,87 @@ def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
     assert "two of the three fish-upright RC-TD3 seeds (H100" in findings
 
 
+
+PICKCUBE_TD3 = "cpu-2026-12-25-PickCubeMO-v1-td3-200k-2seed"
+
+
+def test_the_pickcube_td3_two_seed_runs_are_the_metrics():
+    """The PickCubeMO-v1 TD3 two-seed README (a program per seed) and the
+    findings: successes, the seed pairs, seed 1's lost action-term cut and
+    rising critic, the switches and the curriculum critics."""
+    folder = os.path.join(RESULTS, PICKCUBE_TD3)
+    readme, findings = _text(os.path.join(folder, "README.md")), _text(FINDINGS)
+    paths = [os.path.join(folder, f"seed{k}", "metrics.csv.gz") for k in (0, 1)]
+    configs = []
+    for k in (0, 1):
+        with open(os.path.join(folder, f"seed{k}", "config.yaml")) as f:
+            configs.append(yaml.safe_load(f))
+    assert [c["seed"] for c in configs] == [0, 1]
+    assert {k for k in configs[0] if configs[0][k] != configs[1][k]} == {"seed", "run_dir"}
+
+    def merged(window, key):
+        return {run: v for path in paths for run, v in _by_run(path, window, key).items()}
+
+    success, episodes = merged(1000, "success_rate"), merged(1000, "episodes")
+    won = {run: int(round(float((success[run] * episodes[run]).sum()))) for run in success}
+    assert {int(episodes[run].sum()) for run in episodes} == {4000}
+    assert ("TD3 succeeded in {} (seed 0) and {} (seed 1), RC-TD3 in {} and {}".format(
+        won["none", 0], won["none", 1], won["rc", 0], won["rc", 1])) in readme
+    last = {k: {run: f"{v[-1]:.3f}" for run, v in merged(50_000, k).items()}
+            for k in ("r_w_target", "r_base", "r_aux")}
+
+    def pairs(key):
+        return " and ".join(f"{last[key]['rc', s]} / {last[key]['none', s]}" for s in (0, 1))
+
+    assert all(float(last["r_w_target"]["rc", s]) < float(last["r_w_target"]["none", s])
+               for s in (0, 1))
+    assert f"(RC-TD3 / TD3: {pairs('r_w_target')})" in readme
+    assert f"r_base above TD3's in both ({pairs('r_base')})" in readme
+    assert f"larger actions (r_aux {pairs('r_aux')})" in readme
+    per10k = {k: merged(10_000, k) for k in ("r_aux", "r_w_target", "r_base", "critic_loss",
+                                             "q_mean")}
+
+    def down(values, digits):  # a range of negatives as the README writes it: nearest 0 first
+        return f"{max(values):.{digits}f} to {min(values):.{digits}f}"
+
+    def dash(values, digits):
+        return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
+
+    aux, score = per10k["r_aux"]["none", 1], per10k["r_w_target"]["none", 1]
+    assert (f"r_aux {down(aux[1:10], 2)} per 10k window from 10k to 100k, then "
+            f"{down(aux[10:], 2)} (r_w_target {down(score[1:10], 3)}, then "
+            f"{down(score[10:], 3)}, the last over 190k-200k)") in readme
+    assert score[-1] == score[10:].min()
+    loss, q = per10k["critic_loss"]["none", 1], per10k["q_mean"]["none", 1]
+    assert (f"critic loss rose from {loss[1]:.3f} (10k-20k) to {loss[-1]:.3f} (190k-200k), and "
+            f"its mean Q from {q[10]:.1f} (100k-110k) to {q[-1]:.1f} (190k-200k)") in readme
+    critics = {(c.curriculum, c.seed): c for k in (0, 1)
+               for c in soft_bound.critics(os.path.join(folder, f"seed{k}"))}
+    peak, chunk = critics["none", 1].peak()
+    excess, _ = critics["none", 1].largest_excess()
+    assert chunk == 200 and f"{peak:.1f} at chunk 200, {-excess:.1f} below" in readme
+    assert "Seed 0's TD3 peaked at {:.1f} (chunk {})".format(*critics["none", 0].peak()) in readme
+    assert all(_switches(path) == {k: 105_000} for k, path in enumerate(paths))
+    for k in (0, 1):
+        (replayed,) = switch.replay(os.path.join(folder, f"seed{k}"))
+        assert replayed.longest_streak() == (10, 96_000, 105_000)
+    base = per10k["r_base"]
+    best = {s: (base["rc", s].max(), int(base["rc", s].argmax())) for s in (0, 1)}
+    (top1, at1), (top0, at0) = best[1], best[0]
+    assert (f"best 10k window {top1:.3f} over {at1 * 10}k-{at1 * 10 + 10}k, against "
+            f"{top0:.3f} over {at0 * 10}k-{at0 * 10 + 10}k for seed 0") in readme
+    assert f"fell to {dash(base['rc', 1][-2:], 3)} over 180k-200k" in readme
+    rc_loss = per10k["critic_loss"]["rc", 1]
+    assert (f"critic loss rose from {rc_loss[14]:.3f} (140k-150k) to "
+            f"{dash(rc_loss[-2:], 3)}") in readme
+    rc = [critics["rc", s] for s in (0, 1)]
+    assert f"at least {min(-c.largest_excess()[0] for c in rc):.1f} under their bound" in readme
+    assert ("(peak mean Q {:.1f} at chunk {} and {:.1f} at chunk {}, around the switch)".format(
+        *rc[0].peak(), *rc[1].peak())) in readme
+    assert (f"(r_aux {down(aux[1:10], 2)} per 10k window to 100k, "
+            f"{aux[-1]:.2f} over 190k-200k), as its mean Q rose from {q[10]:.1f} to {peak:.1f} "
+            f"at 200k, {-excess:.1f} under its bound") in findings
+
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "SAC"): "cpu-2026-12-24-PullCubeToolMO-v1-200k-3seed",
@@ -952,7 +1033,7 @@ MANISKILL_CELLS = {
     ("PullCubeMO-v1", "SAC"): "cpu-2026-12-24-PullCubeMO-v1-200k-3seed",
     ("PullCubeMO-v1", "TD3"): "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed",
     ("PickCubeMO-v1", "SAC"): "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
-    ("PickCubeMO-v1", "TD3"): "cpu-2026-12-24-PickCubeMO-v1-td3-200k-1seed",
+    ("PickCubeMO-v1", "TD3"): "cpu-2026-12-25-PickCubeMO-v1-td3-200k-2seed",
     ("LiftPegUprightMO-v1", "SAC"): "cpu-2026-12-24-LiftPegUprightMO-v1-200k-1seed",
     ("LiftPegUprightMO-v1", "TD3"): "cpu-2026-12-24-LiftPegUprightMO-v1-td3-200k-3seed",
 }
@@ -996,11 +1077,13 @@ def test_the_maniskill_table_is_the_metrics():
         assert f" | RC-SAC {switches[task, 'SAC']}; RC-TD3 {switches[task, 'TD3']} |" in findings
     success = [float(v) for a in ("SAC", "TD3")
                for v in _cell_last_window("PickCubeMO-v1", a, "success_rate").values()]
-    assert max(success) == 0.001
+    assert f"no run (success at most {max(success):.3f})" in findings
     base = {a: _cell_last_window("PickCubeMO-v1", a, "r_base") for a in ("SAC", "TD3")}
-    assert (f"(0.260 over the last 50k; SAC {base['SAC']['none', 0]}, RC-SAC "
-            f"{base['SAC']['rc', 0]}, TD3 {base['TD3']['none', 0]})") in findings
-    assert base["TD3"]["rc", 0] == "0.260"
+    assert max(base["TD3"].items(), key=lambda kv: float(kv[1])) == (("rc", 0), "0.260")
+    assert max(float(v) for v in base["SAC"].values()) < 0.260
+    assert (f"(0.260 over the last 50k; seed 1 {base['TD3']['rc', 1]}; SAC "
+            f"{base['SAC']['none', 0]}, RC-SAC {base['SAC']['rc', 0]}, TD3 "
+            f"{base['TD3']['none', 0]} and {base['TD3']['none', 1]})") in findings
     one = {a: _last_window(os.path.join(RESULTS, f"cpu-2026-12-24-PullCubeMO-v1{x}-200k-1seed",
                                         "metrics.csv"), "success_rate")
            for a, x in (("SAC", ""), ("TD3", "-td3"))}
