@@ -678,7 +678,8 @@ def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
     assert f"TD3 seed 1, {-excess:.1f} below it at chunk {chunk}" in readme
     rc = max(c.largest_excess(phase0=True)[0] for c in critics if c.curriculum == "rc")
     assert f"at least {-rc:.1f} under it" in readme
-    assert "LiftPegUprightMO-v1, one for the other three cells" in findings
+    assert ("LiftPegUprightMO-v1, two for TD3 on PickCubeMO-v1, one for the other two cells"
+            in findings)
 
 
 def test_the_pullcubetool_td3_three_seed_runs_are_the_metrics():
