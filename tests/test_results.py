@@ -379,6 +379,11 @@ def _by_run(path: str, window: int, key: str) -> dict:
             for row, means in windows(path, window, key).values()}
 
 
+def _by_run_of(paths, window: int, key: str) -> dict:
+    """``_by_run`` over several programs whose seeds differ (a cell's seed parts)."""
+    return {run: means for path in paths for run, means in _by_run(path, window, key).items()}
+
+
 def _last_window(path: str, key: str, window: int = 50_000) -> dict:
     """Per (curriculum, seed): a run's mean ``key`` over its last ``window``
     steps, as the READMEs print it (3 decimals)."""
@@ -965,7 +970,7 @@ def test_the_pickcube_td3_two_seed_runs_are_the_metrics():
     assert {k for k in configs[0] if configs[0][k] != configs[1][k]} == {"seed", "run_dir"}
 
     def merged(window, key):
-        return {run: v for path in paths for run, v in _by_run(path, window, key).items()}
+        return _by_run_of(paths, window, key)
 
     success, episodes = merged(1000, "success_rate"), merged(1000, "episodes")
     won = {run: int(round(float((success[run] * episodes[run]).sum()))) for run in success}
@@ -1047,8 +1052,8 @@ def _cell_metrics(task: str, algo: str) -> list[str]:
 
 def _cell_last_window(task: str, algo: str, key: str) -> dict:
     """``_last_window`` over every program of the cell (its seeds apart)."""
-    return {run: value for path in _cell_metrics(task, algo)
-            for run, value in _last_window(path, key).items()}
+    return {run: f"{means[-1]:.3f}"
+            for run, means in _by_run_of(_cell_metrics(task, algo), 50_000, key).items()}
 
 
 def test_the_maniskill_table_is_the_metrics():
