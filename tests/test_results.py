@@ -683,8 +683,8 @@ def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
     assert f"TD3 seed 1, {-excess:.1f} below it at chunk {chunk}" in readme
     rc = max(c.largest_excess(phase0=True)[0] for c in critics if c.curriculum == "rc")
     assert f"at least {-rc:.1f} under it" in readme
-    assert ("LiftPegUprightMO-v1, two for TD3 on PickCubeMO-v1, one for the other two cells"
-            in findings)
+    assert ("LiftPegUprightMO-v1 and PickCubeMO-v1, one for the other two cells"
+            in " ".join(findings.split()))
 
 
 def test_the_pullcubetool_td3_three_seed_runs_are_the_metrics():
@@ -952,22 +952,25 @@ def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
 
 
 
-PICKCUBE_TD3 = "cpu-2026-12-25-PickCubeMO-v1-td3-200k-2seed"
+PICKCUBE_TD3 = "cpu-2026-12-25-PickCubeMO-v1-td3-200k-3seed"
 
 
-def test_the_pickcube_td3_two_seed_runs_are_the_metrics():
-    """The PickCubeMO-v1 TD3 two-seed README (a program per seed) and the
+def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
+    """The PickCubeMO-v1 TD3 three-seed README (a program per seed) and the
     findings: successes, the seed pairs, seed 1's lost action-term cut and
-    rising critic, the switches and the curriculum critics."""
+    rising critic, seed 2's kept cut, the switches and the curriculum
+    critics."""
     folder = os.path.join(RESULTS, PICKCUBE_TD3)
     readme, findings = _text(os.path.join(folder, "README.md")), _text(FINDINGS)
-    paths = [os.path.join(folder, f"seed{k}", "metrics.csv.gz") for k in (0, 1)]
+    seeds = (0, 1, 2)
+    paths = [os.path.join(folder, f"seed{k}", "metrics.csv.gz") for k in seeds]
     configs = []
-    for k in (0, 1):
+    for k in seeds:
         with open(os.path.join(folder, f"seed{k}", "config.yaml")) as f:
             configs.append(yaml.safe_load(f))
-    assert [c["seed"] for c in configs] == [0, 1]
-    assert {k for k in configs[0] if configs[0][k] != configs[1][k]} == {"seed", "run_dir"}
+    assert [c["seed"] for c in configs] == list(seeds)
+    for other in configs[1:]:
+        assert {k for k in configs[0] if configs[0][k] != other[k]} == {"seed", "run_dir"}
 
     def merged(window, key):
         return _by_run_of(paths, window, key)
@@ -975,19 +978,26 @@ def test_the_pickcube_td3_two_seed_runs_are_the_metrics():
     success, episodes = merged(1000, "success_rate"), merged(1000, "episodes")
     won = {run: int(round(float((success[run] * episodes[run]).sum()))) for run in success}
     assert {int(episodes[run].sum()) for run in episodes} == {4000}
-    assert ("TD3 succeeded in {} (seed 0) and {} (seed 1), RC-TD3 in {} and {}".format(
-        won["none", 0], won["none", 1], won["rc", 0], won["rc", 1])) in readme
+    assert ("TD3 succeeded in {} (seed 0), {} (seed 1) and {} (seed 2), RC-TD3 in {}, {} and {}"
+            .format(*(won["none", s] for s in seeds), *(won["rc", s] for s in seeds))
+            ) in " ".join(readme.split())
     last = {k: {run: f"{v[-1]:.3f}" for run, v in merged(50_000, k).items()}
             for k in ("r_w_target", "r_base", "r_aux")}
 
-    def pairs(key):
-        return " and ".join(f"{last[key]['rc', s]} / {last[key]['none', s]}" for s in (0, 1))
+    def pair(key, s):
+        return f"{last[key]['rc', s]} / {last[key]['none', s]}"
 
-    assert all(float(last["r_w_target"]["rc", s]) < float(last["r_w_target"]["none", s])
-               for s in (0, 1))
-    assert f"(RC-TD3 / TD3: {pairs('r_w_target')})" in readme
-    assert f"r_base above TD3's in both ({pairs('r_base')})" in readme
-    assert f"larger actions (r_aux {pairs('r_aux')})" in readme
+    flat = " ".join(readme.split())
+    score = {run: float(v) for run, v in last["r_w_target"].items()}
+    assert all(score["rc", s] < score["none", s] for s in seeds)
+    assert f"(RC-TD3 / TD3: {_pairs(last['r_w_target'])})" in flat
+    assert f"larger actions in all three (r_aux {_pairs(last['r_aux'])})" in flat
+    above = [s for s in seeds if float(last["r_base"]["rc", s]) > float(last["r_base"]["none", s])]
+    assert above == [0, 1]
+    assert (f"r_base above TD3's in two ({pair('r_base', 0)} and {pair('r_base', 1)}; seed 2 "
+            f"{pair('r_base', 2)})") in flat
+    assert max(score, key=score.get) == ("none", 2)
+    assert f"best run here (r_w_target {last['r_w_target']['none', 2]} over the last 50k)" in flat
     per10k = {k: merged(10_000, k) for k in ("r_aux", "r_w_target", "r_base", "critic_loss",
                                              "q_mean")}
 
@@ -997,40 +1007,58 @@ def test_the_pickcube_td3_two_seed_runs_are_the_metrics():
     def dash(values, digits):
         return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
 
-    aux, score = per10k["r_aux"]["none", 1], per10k["r_w_target"]["none", 1]
+    aux, score1 = per10k["r_aux"]["none", 1], per10k["r_w_target"]["none", 1]
     assert (f"r_aux {down(aux[1:10], 2)} per 10k window from 10k to 100k, then "
-            f"{down(aux[10:], 2)} (r_w_target {down(score[1:10], 3)}, then "
-            f"{down(score[10:], 3)}, the last over 190k-200k)") in readme
-    assert score[-1] == score[10:].min()
+            f"{down(aux[10:], 2)} (r_w_target {down(score1[1:10], 3)}, then "
+            f"{down(score1[10:], 3)}, the last over 190k-200k)") in flat
+    assert score1[-1] == score1[10:].min()
     loss, q = per10k["critic_loss"]["none", 1], per10k["q_mean"]["none", 1]
     assert (f"critic loss rose from {loss[1]:.3f} (10k-20k) to {loss[-1]:.3f} (190k-200k), and "
-            f"its mean Q from {q[10]:.1f} (100k-110k) to {q[-1]:.1f} (190k-200k)") in readme
-    critics = {(c.curriculum, c.seed): c for k in (0, 1)
+            f"its mean Q from {q[10]:.1f} (100k-110k) to {q[-1]:.1f} (190k-200k)") in flat
+    critics = {(c.curriculum, c.seed): c for k in seeds
                for c in soft_bound.critics(os.path.join(folder, f"seed{k}"))}
     peak, chunk = critics["none", 1].peak()
     excess, _ = critics["none", 1].largest_excess()
-    assert chunk == 200 and f"{peak:.1f} at chunk 200, {-excess:.1f} below" in readme
-    assert "Seed 0's TD3 peaked at {:.1f} (chunk {})".format(*critics["none", 0].peak()) in readme
-    assert all(_switches(path) == {k: 105_000} for k, path in enumerate(paths))
-    for k in (0, 1):
-        (replayed,) = switch.replay(os.path.join(folder, f"seed{k}"))
-        assert replayed.longest_streak() == (10, 96_000, 105_000)
+    assert chunk == 200 and f"{peak:.1f} at chunk 200, {-excess:.1f} below" in flat
+    assert "Seed 0's TD3 peaked at {:.1f} (chunk {})".format(*critics["none", 0].peak()) in flat
+    # Seed 2's TD3 kept its cut to 170k, and its critic stayed low.
+    aux2, loss2, q2 = (per10k[k]["none", 2] for k in ("r_aux", "critic_loss", "q_mean"))
+    assert (f"r_aux {down(aux2[1:17], 2)} per 10k window from 10k to 170k, then "
+            f"{aux2[17]:.2f}, {aux2[18]:.2f} and {aux2[19]:.2f} (190k-200k)") in flat
+    assert min(aux2[17:]) < min(aux2[1:17])
+    assert (f"critic loss {dash(loss2[1:17], 3)} to 170k, then up to {loss2[-1]:.3f} "
+            f"(190k-200k)") in flat
+    assert loss2[-1] == loss2[17:].max()
+    assert int(q2[1:].argmin()) + 1 == 16
+    assert (f"mean Q fell to {q2[16]:.1f} (160k-170k) and was {q2[-1]:.1f} over 190k-200k, "
+            "after a peak of {:.1f} at chunk {}".format(*critics["none", 2].peak())) in flat
+    assert {k: _switches(path)[k] for k, path in enumerate(paths)} == \
+        {0: 105_000, 1: 105_000, 2: 103_000}
+    streaks = [switch.replay(os.path.join(folder, f"seed{k}"))[0].longest_streak() for k in seeds]
+    assert streaks == [(10, 96_000, 105_000), (10, 96_000, 105_000), (10, 94_000, 103_000)]
     base = per10k["r_base"]
-    best = {s: (base["rc", s].max(), int(base["rc", s].argmax())) for s in (0, 1)}
-    (top1, at1), (top0, at0) = best[1], best[0]
+    best = {s: (base["rc", s].max(), int(base["rc", s].argmax())) for s in seeds}
+    (top1, at1), (top0, at0), (top2, at2) = best[1], best[0], best[2]
     assert (f"best 10k window {top1:.3f} over {at1 * 10}k-{at1 * 10 + 10}k, against "
-            f"{top0:.3f} over {at0 * 10}k-{at0 * 10 + 10}k for seed 0") in readme
-    assert f"fell to {dash(base['rc', 1][-2:], 3)} over 180k-200k" in readme
+            f"{top0:.3f} over {at0 * 10}k-{at0 * 10 + 10}k for seed 0") in flat
+    assert f"Seed 2's best window was {top2:.3f} ({at2 * 10}k-{at2 * 10 + 10}k)" in flat
+    assert f"fell to {dash(base['rc', 1][-2:], 3)} over 180k-200k" in flat
     rc_loss = per10k["critic_loss"]["rc", 1]
     assert (f"critic loss rose from {rc_loss[14]:.3f} (140k-150k) to "
-            f"{dash(rc_loss[-2:], 3)}") in readme
-    rc = [critics["rc", s] for s in (0, 1)]
-    assert f"at least {min(-c.largest_excess()[0] for c in rc):.1f} under their bound" in readme
-    assert ("(peak mean Q {:.1f} at chunk {} and {:.1f} at chunk {}, around the switch)".format(
-        *rc[0].peak(), *rc[1].peak())) in readme
+            f"{dash(rc_loss[-2:], 3)}") in flat
+    rc = [critics["rc", s] for s in seeds]
+    assert f"at least {min(-c.largest_excess()[0] for c in rc):.1f} under their bound" in flat
+    assert ("(peak mean Q {:.1f} at chunk {}, {:.1f} at chunk {} and {:.1f} at chunk {}, around "
+            "the switch)".format(*rc[0].peak(), *rc[1].peak(), *rc[2].peak())) in flat
+    w_end = [float(row["w"]) for path in paths for row, _ in windows(path, 50_000).values()
+             if row["curriculum"] == "rc"]
+    assert f"w was {min(w_end):.3f}-{max(w_end):.3f} of the 0.25 target" in flat
+    flat_findings = " ".join(findings.split())
     assert (f"(r_aux {down(aux[1:10], 2)} per 10k window to 100k, "
             f"{aux[-1]:.2f} over 190k-200k), as its mean Q rose from {q[10]:.1f} to {peak:.1f} "
-            f"at 200k, {-excess:.1f} under its bound") in findings
+            f"at 200k, {-excess:.1f} under its bound") in flat_findings
+    assert (f"seed 2 kept it to 170k (r_aux {down(aux2[1:17], 2)} per 10k window, "
+            f"{aux2[-1]:.2f} over 190k-200k)") in flat_findings
 
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
 MANISKILL_CELLS = {
@@ -1039,7 +1067,7 @@ MANISKILL_CELLS = {
     ("PullCubeMO-v1", "SAC"): "cpu-2026-12-24-PullCubeMO-v1-200k-3seed",
     ("PullCubeMO-v1", "TD3"): "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed",
     ("PickCubeMO-v1", "SAC"): "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
-    ("PickCubeMO-v1", "TD3"): "cpu-2026-12-25-PickCubeMO-v1-td3-200k-2seed",
+    ("PickCubeMO-v1", "TD3"): "cpu-2026-12-25-PickCubeMO-v1-td3-200k-3seed",
     ("LiftPegUprightMO-v1", "SAC"): "cpu-2026-12-24-LiftPegUprightMO-v1-200k-1seed",
     ("LiftPegUprightMO-v1", "TD3"): "cpu-2026-12-24-LiftPegUprightMO-v1-td3-200k-3seed",
 }
@@ -1087,9 +1115,10 @@ def test_the_maniskill_table_is_the_metrics():
     base = {a: _cell_last_window("PickCubeMO-v1", a, "r_base") for a in ("SAC", "TD3")}
     assert max(base["TD3"].items(), key=lambda kv: float(kv[1])) == (("rc", 0), "0.260")
     assert max(float(v) for v in base["SAC"].values()) < 0.260
-    assert (f"(0.260 over the last 50k; seed 1 {base['TD3']['rc', 1]}; SAC "
-            f"{base['SAC']['none', 0]}, RC-SAC {base['SAC']['rc', 0]}, TD3 "
-            f"{base['TD3']['none', 0]} and {base['TD3']['none', 1]})") in findings
+    assert (f"(0.260 over the last 50k; seeds 1 and 2 {base['TD3']['rc', 1]} and "
+            f"{base['TD3']['rc', 2]}; SAC {base['SAC']['none', 0]}, RC-SAC "
+            f"{base['SAC']['rc', 0]}, TD3 {base['TD3']['none', 0]}, {base['TD3']['none', 1]} and "
+            f"{base['TD3']['none', 2]})") in findings
     one = {a: _last_window(os.path.join(RESULTS, f"cpu-2026-12-24-PullCubeMO-v1{x}-200k-1seed",
                                         "metrics.csv"), "success_rate")
            for a, x in (("SAC", ""), ("TD3", "-td3"))}
