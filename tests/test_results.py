@@ -952,6 +952,19 @@ def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
 
 
 
+def _seed_parts(folder: str, seeds) -> list[str]:
+    """The metrics of a folder's seed parts (``seed<K>/``), after checking that
+    their configs differ only in seed and run directory."""
+    configs = []
+    for k in seeds:
+        with open(os.path.join(folder, f"seed{k}", "config.yaml")) as f:
+            configs.append(yaml.safe_load(f))
+    assert [c["seed"] for c in configs] == list(seeds)
+    for other in configs[1:]:
+        assert {k for k in configs[0] if configs[0][k] != other[k]} == {"seed", "run_dir"}
+    return [os.path.join(folder, f"seed{k}", "metrics.csv.gz") for k in seeds]
+
+
 PICKCUBE_TD3 = "cpu-2026-12-25-PickCubeMO-v1-td3-200k-3seed"
 
 
@@ -963,14 +976,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     folder = os.path.join(RESULTS, PICKCUBE_TD3)
     readme, findings = _text(os.path.join(folder, "README.md")), _text(FINDINGS)
     seeds = (0, 1, 2)
-    paths = [os.path.join(folder, f"seed{k}", "metrics.csv.gz") for k in seeds]
-    configs = []
-    for k in seeds:
-        with open(os.path.join(folder, f"seed{k}", "config.yaml")) as f:
-            configs.append(yaml.safe_load(f))
-    assert [c["seed"] for c in configs] == list(seeds)
-    for other in configs[1:]:
-        assert {k for k in configs[0] if configs[0][k] != other[k]} == {"seed", "run_dir"}
+    paths = _seed_parts(folder, seeds)
 
     def merged(window, key):
         return _by_run_of(paths, window, key)
@@ -1069,14 +1075,7 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     folder = os.path.join(RESULTS, WALKER_TD3)
     flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
     seeds = (0, 1)
-    paths = [os.path.join(folder, f"seed{k}", "metrics.csv.gz") for k in seeds]
-    configs = []
-    for k in seeds:
-        with open(os.path.join(folder, f"seed{k}", "config.yaml")) as f:
-            configs.append(yaml.safe_load(f))
-    assert [c["seed"] for c in configs] == list(seeds)
-    for other in configs[1:]:
-        assert {k for k in configs[0] if configs[0][k] != other[k]} == {"seed", "run_dir"}
+    paths = _seed_parts(folder, seeds)
     per50k = {k: _by_run_of(paths, 50_000, k) for k in ("r_w_target", "r_base", "r_aux")}
     last = {k: {run: f"{v[-1]:.3f}" for run, v in means.items()} for k, means in per50k.items()}
     score = {run: float(v) for run, v in last["r_w_target"].items()}
