@@ -1066,7 +1066,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     assert (f"seed 2 kept it to 170k (r_aux {down(aux2[1:17], 2)} per 10k window, "
             f"{aux2[-1]:.2f} over 190k-200k)") in flat_findings
 
-WALKER_TD3 = "cpu-2026-12-25-walker-walk-td3-500k-2seed"
+WALKER_TD3 = "cpu-2026-12-25-walker-walk-td3-500k-3seed"
 
 
 def test_the_walker_walk_td3_seed_runs_are_the_metrics():
@@ -1074,7 +1074,7 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     baselines that never walked, and the curriculum's switches and annealing."""
     folder = os.path.join(RESULTS, WALKER_TD3)
     flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
-    seeds = (0, 1)
+    seeds = (0, 1, 2)
     paths = _seed_parts(folder, seeds)
     per50k = {k: _by_run_of(paths, 50_000, k) for k in ("r_w_target", "r_base", "r_aux")}
     last = {k: {run: f"{v[-1]:.3f}" for run, v in means.items()} for k, means in per50k.items()}
@@ -1082,8 +1082,8 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     assert all(score["rc", s] > score["none", s] for s in seeds)
     pairs = ", ".join(f"{last['r_w_target']['rc', s]} / {last['r_w_target']['none', s]}"
                       for s in seeds)
-    assert f"in both seed pairs (RC-TD3 / TD3: {pairs})" in flat
-    kept = " and ".join(last["r_base"]["rc", s] for s in seeds)
+    assert f"in all three seed pairs (RC-TD3 / TD3: {pairs})" in flat
+    kept = "{}, {} and {}".format(*(last["r_base"]["rc", s] for s in seeds))
     assert f"(r_base {kept} over the last 50k)" in flat
 
     def dash(values, digits):
@@ -1094,31 +1094,36 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     aux = np.concatenate([per50k["r_aux"]["none", s][1:] for s in seeds])
     chunks = _by_run_of(paths, 1000, "r_base")
     best = [f"{chunks['none', s].max():.3f} (seed {s})" for s in seeds]
-    assert (f"r_base {dash(base, 3)} in every 50k window of both seeds, the best 1000-step "
-            f"chunk {' and '.join(best)}, with r_aux {dash(aux, 2)} from 50k on") in flat
+    assert (f"r_base {dash(base, 3)} in every 50k window of the three seeds, the best "
+            "1000-step chunk {}, {} and {}, with r_aux {} from 50k on".format(
+                *best, dash(aux, 2))) in flat
     assert max(chunks["none", s].max() for s in seeds) < 0.2
     # The curriculum: where each run switched, on what, and when w reached 0.5.
-    assert {k: _switches(path)[k] for k, path in enumerate(paths)} == {0: 250_000, 1: 156_000}
+    assert {k: _switches(path)[k] for k, path in enumerate(paths)} == \
+        {0: 250_000, 1: 156_000, 2: 259_000}
     (replayed,) = switch.replay(os.path.join(folder, "seed1"))
     assert replayed.longest_streak() == (10, 147_000, 156_000)
     assert "at 156,000 on a streak of 10 chunks (147k-156k;" in flat
-    rc0, rc1 = per50k["r_base"]["rc", 0], per50k["r_base"]["rc", 1]
+    rc0, rc1, rc2 = (per50k["r_base"]["rc", s] for s in seeds)
     assert (f"phase 0's r_base {rc1[2]:.3f} over 100k-150k, against seed 0's switch at "
-            f"250,000 with r_base {rc0[4]:.3f} over 200k-250k") in flat
+            f"250,000 and seed 2's at 259,000 with r_base {rc0[4]:.3f} and {rc2[4]:.3f} over "
+            "200k-250k") in flat
     assert ("(" + ", ".join(f"{v:.3f}" for v in rc1[4:-1]) + f" and {rc1[-1]:.3f} per 50k "
             "window from 200k)") in flat
     assert np.all(np.diff(rc1[4:]) > 0)
     w = _by_run_of(paths, 1000, "w")
     reached = [1000 * (int(np.argmax(w["rc", s] >= 0.5)) + 1) for s in seeds]
-    assert f"w reached 0.5 at {reached[1]:,} (seed 0: {reached[0]:,})" in flat
+    assert "w reached 0.5 at {1:,} (seed 0: {0:,}; seed 2: {2:,})".format(*reached) in flat
     rising = [", ".join(f"{v:.3f}" for v in per50k["r_w_target"]["rc", s][-3:]) for s in seeds]
     assert all(np.all(np.diff(per50k["r_w_target"]["rc", s][-3:]) > 0) for s in seeds)
-    assert f"(r_w_target {' and '.join(rising)} over the last three 50k windows)" in flat
+    assert "(r_w_target {} and {} and {} over the last three 50k windows)".format(*rising) in flat
+    assert all(500_000 - reached[s] < 50_000 for s in (0, 2))
+    assert "Seeds 0 and 2 had spent under 50k steps at w = 0.5" in flat
     findings = " ".join(_text(FINDINGS).split())
-    assert f"TD3, two seeds, r_base {dash(base, 3)} in every 50k window)" in findings
-    assert (f"(156k, r_base {rc1[2]:.3f} over 100k-150k) than seed 0 (250k, {rc0[4]:.3f}) and "
-            "ends below it") in findings
-    assert score["rc", 1] < score["rc", 0]
+    assert f"TD3, three seeds, r_base {dash(base, 3)} in every 50k window)" in findings
+    assert (f"(156k, r_base {rc1[2]:.3f} over 100k-150k) than seeds 0 and 2 (250k and 259k, "
+            f"{rc0[4]:.3f} and {rc2[4]:.3f}) and ends below them") in findings
+    assert score["rc", 1] < min(score["rc", 0], score["rc", 2])
 
 
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
