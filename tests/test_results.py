@@ -373,6 +373,11 @@ def test_the_pickcube_tau_probe_at_tau_099_is_the_committed_rc_sac_run():
                {"r_base", "q_mean", "critic_loss", "alpha"})
 
 
+def _span(values, digits: int = 2) -> str:
+    """A range of values as the READMEs write it: "min-max"."""
+    return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
+
+
 def _by_run(path: str, window: int, key: str) -> dict:
     """Per (curriculum, seed): a run's means of ``key`` per ``window`` steps."""
     return {(row["curriculum"], int(row["seed"])): np.asarray(means)
@@ -796,10 +801,7 @@ def test_the_pendulum_and_fish_swim_td3_three_seed_runs_are_the_metrics():
     last = {t: {k: _last_window(metrics[t], k) for k in ("r_base", "r_aux", "r_w_target")}
             for t in tasks}
 
-    def span(values, digits=2):
-        return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
-
-    still = {t: span(np.concatenate([aux[t]["none", s][1:] for s in range(3)])) for t in tasks}
+    still = {t: _span(np.concatenate([aux[t]["none", s][1:] for s in range(3)])) for t in tasks}
     assert (f"r_aux {still['pendulum-swingup']} per 50k window from 50k on in "
             f"pendulum-swingup and {still['fish-swim']} in fish-swim") in readme
     pend = base["pendulum-swingup"]
@@ -817,13 +819,13 @@ def test_the_pendulum_and_fish_swim_td3_three_seed_runs_are_the_metrics():
             f"and {zero[2]}; seed 1 never scored above 0.9 (r_base "
             f"{last['pendulum-swingup']['r_base']['rc', 1]} over the last 50k)") in readme
     rc_aux = [float(last["pendulum-swingup"]["r_aux"]["rc", s]) for s in range(3)]
-    assert f"(r_aux {span(rc_aux, 3)}) it is" in readme
+    assert f"(r_aux {_span(rc_aux, 3)}) it is" in readme
     fish = last["fish-swim"]
-    assert f"({span([float(fish['r_base']['rc', s]) for s in range(3)], 3)} over the last 50k)" \
+    assert f"({_span([float(fish['r_base']['rc', s]) for s in range(3)], 3)} over the last 50k)" \
         in readme
     prefill = [f"{base['fish-swim']['rc', s][:10].mean():.3f}" for s in range(3)]
     assert "steps: {}, {} and {} by seed;".format(*prefill) in readme
-    assert f"(r_aux {span([float(fish['r_aux']['rc', s]) for s in range(3)], 3)})" in readme
+    assert f"(r_aux {_span([float(fish['r_aux']['rc', s]) for s in range(3)], 3)})" in readme
     guard = {t: [100 * np.mean(base[t]["rc", s][100:] > 1.5 * base[t]["rc", s][:10].mean())
                  for s in range(3)] for t in tasks}
     streaks = {t: [r.longest_streak()[0] for r in sorted(
@@ -864,9 +866,6 @@ def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
     readme = _text(os.path.join(RESULTS, BALL_FISH_TD3, "README.md"))
     ball, fish = (_task_metrics(BALL_FISH_TD3, t) for t in ("ball_in_cup-catch", "fish-upright"))
 
-    def span(values, digits):
-        return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
-
     def by_seed(values, jobs=("rc", "none")):
         return ", ".join(" / ".join(values[j, s] for j in jobs) for s in range(3))
 
@@ -896,16 +895,16 @@ def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
             "{}, {} and {} below 0.1 against TD3's {}, {} and {}").format(
         *up["rc"], *up["none"], *low["rc"], *low["none"]) in readme
     aux = {m: [float(last["r_aux"][m, s]) for s in range(3)] for m in ("rc", "none")}
-    assert f"Its r_aux is {span(aux['rc'], 3)} (TD3: {span(aux['none'], 3)})" in readme
+    assert f"Its r_aux is {_span(aux['rc'], 3)} (TD3: {_span(aux['none'], 3)})" in readme
     pairs = by_seed(last["r_w_target"])
     assert all(float(last["r_w_target"]["rc", s]) < float(last["r_w_target"]["none", s])
                for s in range(3))
     assert f"below TD3 in every seed pair: {pairs}." in readme
     aux50 = _by_run(fish, 50_000, "r_aux")
     base50 = _by_run(fish, 50_000, "r_base")
-    assert (f"(r_aux {span(np.concatenate([aux50['none', s][1:] for s in range(3)]), 2)} per "
+    assert (f"(r_aux {_span(np.concatenate([aux50['none', s][1:] for s in range(3)]), 2)} per "
             f"50k window from 50k on) with r_base "
-            f"{span(np.concatenate([base50['none', s] for s in range(3)]), 2)} per 50k window"
+            f"{_span(np.concatenate([base50['none', s] for s in range(3)]), 2)} per 50k window"
             ) in readme
     prefill = [base["rc", s][:10].mean() for s in range(3)]
     assert all(np.array_equal(base["rc", s][:10], base["none", s][:10]) for s in range(3))
@@ -944,12 +943,11 @@ def test_the_ball_in_cup_and_fish_upright_td3_three_seed_runs_are_the_metrics():
     findings = _text(FINDINGS)
     assert "and RC-TD3's phase 0 before TD3 in two of three" in findings
     fish_base = {m: [float(last["r_base"][m, s]) for s in range(3)] for m in ("rc", "none")}
-    assert (f"(r_base {span(fish_base['rc'], 3)} against {span(fish_base['none'], 3)}), but only "
+    assert (f"(r_base {_span(fish_base['rc'], 3)} against {_span(fish_base['none'], 3)}), but only "
             f"seed 1 switched (at 414k)") in findings
     assert (f"{guard[0]:.2f} and {guard[2]:.2f} for seeds 0 and 2, {guard[1]:.2f} for seed 1"
             in findings)
     assert "two of the three fish-upright RC-TD3 seeds (H100" in findings
-
 
 
 def _seed_parts(folder: str, seeds) -> list[str]:
@@ -1010,9 +1008,6 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     def down(values, digits):  # a range of negatives as the README writes it: nearest 0 first
         return f"{max(values):.{digits}f} to {min(values):.{digits}f}"
 
-    def dash(values, digits):
-        return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
-
     aux, score1 = per10k["r_aux"]["none", 1], per10k["r_w_target"]["none", 1]
     assert (f"r_aux {down(aux[1:10], 2)} per 10k window from 10k to 100k, then "
             f"{down(aux[10:], 2)} (r_w_target {down(score1[1:10], 3)}, then "
@@ -1032,7 +1027,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     assert (f"r_aux {down(aux2[1:17], 2)} per 10k window from 10k to 170k, then "
             f"{aux2[17]:.2f}, {aux2[18]:.2f} and {aux2[19]:.2f} (190k-200k)") in flat
     assert min(aux2[17:]) < min(aux2[1:17])
-    assert (f"critic loss {dash(loss2[1:17], 3)} to 170k, then up to {loss2[-1]:.3f} "
+    assert (f"critic loss {_span(loss2[1:17], 3)} to 170k, then up to {loss2[-1]:.3f} "
             f"(190k-200k)") in flat
     assert loss2[-1] == loss2[17:].max()
     assert int(q2[1:].argmin()) + 1 == 16
@@ -1048,10 +1043,10 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     assert (f"best 10k window {top1:.3f} over {at1 * 10}k-{at1 * 10 + 10}k, against "
             f"{top0:.3f} over {at0 * 10}k-{at0 * 10 + 10}k for seed 0") in flat
     assert f"Seed 2's best window was {top2:.3f} ({at2 * 10}k-{at2 * 10 + 10}k)" in flat
-    assert f"fell to {dash(base['rc', 1][-2:], 3)} over 180k-200k" in flat
+    assert f"fell to {_span(base['rc', 1][-2:], 3)} over 180k-200k" in flat
     rc_loss = per10k["critic_loss"]["rc", 1]
     assert (f"critic loss rose from {rc_loss[14]:.3f} (140k-150k) to "
-            f"{dash(rc_loss[-2:], 3)}") in flat
+            f"{_span(rc_loss[-2:], 3)}") in flat
     rc = [critics["rc", s] for s in seeds]
     assert f"at least {min(-c.largest_excess()[0] for c in rc):.1f} under their bound" in flat
     assert ("(peak mean Q {:.1f} at chunk {}, {:.1f} at chunk {} and {:.1f} at chunk {}, around "
@@ -1065,6 +1060,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
             f"at 200k, {-excess:.1f} under its bound") in flat_findings
     assert (f"seed 2 kept it to 170k (r_aux {down(aux2[1:17], 2)} per 10k window, "
             f"{aux2[-1]:.2f} over 190k-200k)") in flat_findings
+
 
 WALKER_TD3 = "cpu-2026-12-25-walker-walk-td3-500k-3seed"
 
@@ -1086,17 +1082,14 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     kept = "{}, {} and {}".format(*(last["r_base"]["rc", s] for s in seeds))
     assert f"(r_base {kept} over the last 50k)" in flat
 
-    def dash(values, digits):
-        return f"{min(values):.{digits}f}-{max(values):.{digits}f}"
-
     # The baselines: low r_base in every window and chunk, a still policy after 50k.
     base = np.concatenate([per50k["r_base"]["none", s] for s in seeds])
     aux = np.concatenate([per50k["r_aux"]["none", s][1:] for s in seeds])
     chunks = _by_run_of(paths, 1000, "r_base")
     best = [f"{chunks['none', s].max():.3f} (seed {s})" for s in seeds]
-    assert (f"r_base {dash(base, 3)} in every 50k window of the three seeds, the best "
+    assert (f"r_base {_span(base, 3)} in every 50k window of the three seeds, the best "
             "1000-step chunk {}, {} and {}, with r_aux {} from 50k on".format(
-                *best, dash(aux, 2))) in flat
+                *best, _span(aux, 2))) in flat
     assert max(chunks["none", s].max() for s in seeds) < 0.2
     # The curriculum: where each run switched, on what, and when w reached 0.5.
     assert {k: _switches(path)[k] for k, path in enumerate(paths)} == \
@@ -1120,7 +1113,7 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     assert all(500_000 - reached[s] < 50_000 for s in (0, 2))
     assert "Seeds 0 and 2 had spent under 50k steps at w = 0.5" in flat
     findings = " ".join(_text(FINDINGS).split())
-    assert f"TD3, three seeds, r_base {dash(base, 3)} in every 50k window)" in findings
+    assert f"TD3, three seeds, r_base {_span(base, 3)} in every 50k window)" in findings
     assert (f"(156k, r_base {rc1[2]:.3f} over 100k-150k) than seeds 0 and 2 (250k and 259k, "
             f"{rc0[4]:.3f} and {rc2[4]:.3f}) and ends below them") in findings
     assert score["rc", 1] < min(score["rc", 0], score["rc", 2])
