@@ -396,9 +396,9 @@ def _last_window(path: str, key: str, window: int = 50_000) -> dict:
 
 
 def _pairs(last: dict) -> str:
-    """Seeds 0-2 of a ``_last_window`` as the READMEs list them:
+    """The seeds of a ``_last_window`` as the READMEs list them, in seed order:
     "curriculum / baseline, ..."."""
-    return ", ".join(f"{last['rc', s]} / {last['none', s]}" for s in range(3))
+    return ", ".join(f"{last['rc', s]} / {last['none', s]}" for s in sorted({s for _, s in last}))
 
 
 def test_the_pullcubetool_three_seed_critics_are_the_metrics():
@@ -1063,22 +1063,36 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
 
 
 WALKER_TD3 = "cpu-2026-12-25-walker-walk-td3-500k-3seed"
+WALKER_SAC = "cpu-2026-12-25-walker-walk-500k-2seed"
+
+
+def _walker_seeds(name: str, seeds):
+    """A walker-walk folder of seed parts: its README (one line, no bold), the
+    parts' metrics, their 50k-window means of the three rewards and the last
+    of these as the READMEs print them."""
+    folder = os.path.join(RESULTS, name)
+    flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
+    paths = _seed_parts(folder, seeds)
+    per50k = {k: _by_run_of(paths, 50_000, k) for k in ("r_w_target", "r_base", "r_aux")}
+    last = {k: {run: f"{v[-1]:.3f}" for run, v in means.items()} for k, means in per50k.items()}
+    return flat, paths, per50k, last
+
+
+def _w_reached(paths, seeds, w: float = 0.5) -> list[int]:
+    """Per seed: the end of the first 1000-step chunk where the curriculum
+    run's w was at least ``w``."""
+    means = _by_run_of(paths, 1000, "w")
+    return [1000 * (int(np.argmax(means["rc", s] >= w)) + 1) for s in seeds]
 
 
 def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     """The walker-walk TD3 README (a program per seed): the seed pairs, the
     baselines that never walked, and the curriculum's switches and annealing."""
-    folder = os.path.join(RESULTS, WALKER_TD3)
-    flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
     seeds = (0, 1, 2)
-    paths = _seed_parts(folder, seeds)
-    per50k = {k: _by_run_of(paths, 50_000, k) for k in ("r_w_target", "r_base", "r_aux")}
-    last = {k: {run: f"{v[-1]:.3f}" for run, v in means.items()} for k, means in per50k.items()}
+    flat, paths, per50k, last = _walker_seeds(WALKER_TD3, seeds)
     score = {run: float(v) for run, v in last["r_w_target"].items()}
     assert all(score["rc", s] > score["none", s] for s in seeds)
-    pairs = ", ".join(f"{last['r_w_target']['rc', s]} / {last['r_w_target']['none', s]}"
-                      for s in seeds)
-    assert f"in all three seed pairs (RC-TD3 / TD3: {pairs})" in flat
+    assert f"in all three seed pairs (RC-TD3 / TD3: {_pairs(last['r_w_target'])})" in flat
     kept = "{}, {} and {}".format(*(last["r_base"]["rc", s] for s in seeds))
     assert f"(r_base {kept} over the last 50k)" in flat
 
@@ -1094,7 +1108,7 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     # The curriculum: where each run switched, on what, and when w reached 0.5.
     assert {k: _switches(path)[k] for k, path in enumerate(paths)} == \
         {0: 250_000, 1: 156_000, 2: 259_000}
-    (replayed,) = switch.replay(os.path.join(folder, "seed1"))
+    (replayed,) = switch.replay(os.path.join(RESULTS, WALKER_TD3, "seed1"))
     assert replayed.longest_streak() == (10, 147_000, 156_000)
     assert "at 156,000 on a streak of 10 chunks (147k-156k;" in flat
     rc0, rc1, rc2 = (per50k["r_base"]["rc", s] for s in seeds)
@@ -1104,8 +1118,7 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     assert ("(" + ", ".join(f"{v:.3f}" for v in rc1[4:-1]) + f" and {rc1[-1]:.3f} per 50k "
             "window from 200k)") in flat
     assert np.all(np.diff(rc1[4:]) > 0)
-    w = _by_run_of(paths, 1000, "w")
-    reached = [1000 * (int(np.argmax(w["rc", s] >= 0.5)) + 1) for s in seeds]
+    reached = _w_reached(paths, seeds)
     assert "w reached 0.5 at {1:,} (seed 0: {0:,}; seed 2: {2:,})".format(*reached) in flat
     rising = [", ".join(f"{v:.3f}" for v in per50k["r_w_target"]["rc", s][-3:]) for s in seeds]
     assert all(np.all(np.diff(per50k["r_w_target"]["rc", s][-3:]) > 0) for s in seeds)
@@ -1113,10 +1126,58 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
     assert all(500_000 - reached[s] < 50_000 for s in (0, 2))
     assert "Seeds 0 and 2 had spent under 50k steps at w = 0.5" in flat
     findings = " ".join(_text(FINDINGS).split())
-    assert f"TD3, three seeds, r_base {_span(base, 3)} in every 50k window)" in findings
+    assert f"TD3, three seeds, r_base {_span(base, 3)} in every 50k window;" in findings
     assert (f"(156k, r_base {rc1[2]:.3f} over 100k-150k) than seeds 0 and 2 (250k and 259k, "
             f"{rc0[4]:.3f} and {rc2[4]:.3f}) and ends below them") in findings
     assert score["rc", 1] < min(score["rc", 0], score["rc", 2])
+
+
+def test_the_walker_walk_sac_seed_runs_are_the_metrics():
+    """The walker-walk SAC README (a program per seed): the seed pairs, the
+    curriculum's walk kept through the annealing, and the baselines: one
+    still to 500k, one walking from about 440k."""
+    seeds = (0, 1)
+    flat, paths, per50k, last = _walker_seeds(WALKER_SAC, seeds)
+    score = {run: float(v) for run, v in last["r_w_target"].items()}
+    assert all(score["rc", s] > score["none", s] for s in seeds)
+    assert f"in both seed pairs (RC-SAC / SAC: {_pairs(last['r_w_target'])})" in flat
+    # The curriculum: phase 0 walked, switched, and kept the gait while w rose.
+    rc = {s: per50k["r_base"]["rc", s] for s in seeds}
+    assert f"(r_base {rc[0][3]:.3f} and {rc[1][3]:.3f} over 150k-200k)" in flat
+    assert {k: _switches(path)[k] for k, path in enumerate(paths)} == {0: 217_000, 1: 234_000}
+    (replayed,) = switch.replay(os.path.join(RESULTS, WALKER_SAC, "seed1"))
+    assert replayed.longest_streak() == (10, 225_000, 234_000)
+    assert "the switch fired at 217,000 and at 234,000 (seed 1: a streak of 10 chunks, 225k-234k;" \
+        in flat
+    assert "w reached 0.5 at {:,} and {:,}".format(*_w_reached(paths, seeds)) in flat
+    held = np.concatenate([rc[s][4:] for s in seeds])
+    assert f"(r_base {_span(held, 3)} in every 50k window from 200k)" in flat
+    assert "to {} and {} over the last 50k".format(*(last["r_aux"]["rc", s] for s in seeds)) in flat
+    rising = [", ".join(f"{v:.3f}" for v in per50k["r_w_target"]["rc", s][-3:]) for s in seeds]
+    assert all(np.all(np.diff(per50k["r_w_target"]["rc", s][-3:]) > 0) for s in seeds)
+    assert "({} and {} over the last three 50k windows)".format(*rising) in flat
+    # The baselines: seed 0 still throughout, seed 1 still to 400k and walking from 440k.
+    base, aux = per50k["r_base"], per50k["r_aux"]
+    assert (f"(r_base {_span(base['none', 0], 3)} in every 50k window, r_aux "
+            f"{_span(aux['none', 0][1:], 3)} from 50k on)") in flat
+    assert (f"(r_base {_span(base['none', 1][:8], 3)} per 50k window, r_aux "
+            f"{_span(aux['none', 1][1:8], 3)} from 50k on)") in flat
+    walk = _by_run_of(paths, 10_000, "r_base")["none", 1]
+    assert walk[:44].max() < 0.15 and np.all(np.diff(walk[44:]) > 0)
+    assert (f"r_base {walk[44]:.2f} over 440k-450k, then "
+            + ", ".join(f"{v:.2f}" for v in walk[45:49]) + f" and {walk[49]:.2f} per 10k window "
+            "to 500k") in flat
+    best = _by_run_of(paths, 1000, "r_base")["none", 1].max()
+    assert (f"its best 1000-step chunk {best:.3f}, with r_aux down to {last['r_aux']['none', 1]} "
+            "over the last 50k") in flat
+    assert f"Its r_w_target, {last['r_w_target']['none', 1]} over the last 50k" in flat
+    assert per50k["r_w_target"]["none", 1][-1] == per50k["r_w_target"]["none", 1].max()
+    findings = " ".join(_text(FINDINGS).split())
+    rc_score = [score["rc", s] for s in seeds]
+    assert (f"SAC, one of two seeds), but for SAC seed 1, which began to walk at about 440k "
+            f"(r_base {walk[49]:.2f} over 490k-500k)") in findings
+    assert (f"within the paper's spread ({np.mean(rc_score):.3f} ± "
+            f"{np.std(rc_score, ddof=1):.3f} against 0.84 ± 0.02)") in findings
 
 
 # The program behind each ManiSkill3 row of the project README's table: three seeds where run.
