@@ -1063,7 +1063,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
 
 
 WALKER_TD3 = "cpu-2026-12-25-walker-walk-td3-500k-3seed"
-WALKER_SAC = "cpu-2026-12-25-walker-walk-500k-2seed"
+WALKER_SAC = "cpu-2026-12-25-walker-walk-500k-3seed"
 
 
 def _walker_seeds(name: str, seeds):
@@ -1134,32 +1134,40 @@ def test_the_walker_walk_td3_seed_runs_are_the_metrics():
 
 def test_the_walker_walk_sac_seed_runs_are_the_metrics():
     """The walker-walk SAC README (a program per seed): the seed pairs, the
-    curriculum's walk kept through the annealing, and the baselines: one
+    curriculum's walk kept through the annealing, and the baselines: two
     still to 500k, one walking from about 440k."""
-    seeds = (0, 1)
+    seeds = (0, 1, 2)
     flat, paths, per50k, last = _walker_seeds(WALKER_SAC, seeds)
     score = {run: float(v) for run, v in last["r_w_target"].items()}
     assert all(score["rc", s] > score["none", s] for s in seeds)
-    assert f"in both seed pairs (RC-SAC / SAC: {_pairs(last['r_w_target'])})" in flat
+    assert f"in all three seed pairs (RC-SAC / SAC: {_pairs(last['r_w_target'])})" in flat
     # The curriculum: phase 0 walked, switched, and kept the gait while w rose.
     rc = {s: per50k["r_base"]["rc", s] for s in seeds}
-    assert f"(r_base {rc[0][3]:.3f} and {rc[1][3]:.3f} over 150k-200k)" in flat
-    assert {k: _switches(path)[k] for k, path in enumerate(paths)} == {0: 217_000, 1: 234_000}
+    assert "(r_base {:.3f}, {:.3f} and {:.3f} over 150k-200k)".format(*(rc[s][3] for s in seeds)) \
+        in flat
+    assert {k: _switches(path)[k] for k, path in enumerate(paths)} == \
+        {0: 217_000, 1: 234_000, 2: 219_000}
     (replayed,) = switch.replay(os.path.join(RESULTS, WALKER_SAC, "seed1"))
     assert replayed.longest_streak() == (10, 225_000, 234_000)
-    assert "the switch fired at 217,000 and at 234,000 (seed 1: a streak of 10 chunks, 225k-234k;" \
-        in flat
-    assert "w reached 0.5 at {:,} and {:,}".format(*_w_reached(paths, seeds)) in flat
+    assert ("the switch fired at 217,000, 234,000 and 219,000 (seed 1: a streak of 10 chunks, "
+            "225k-234k;") in flat
+    assert "w reached 0.5 at {:,}, {:,} and {:,}".format(*_w_reached(paths, seeds)) in flat
     held = np.concatenate([rc[s][4:] for s in seeds])
     assert f"(r_base {_span(held, 3)} in every 50k window from 200k)" in flat
-    assert "to {} and {} over the last 50k".format(*(last["r_aux"]["rc", s] for s in seeds)) in flat
+    assert "to {}, {} and {} over the last 50k".format(*(last["r_aux"]["rc", s] for s in seeds)) \
+        in flat
     rising = [", ".join(f"{v:.3f}" for v in per50k["r_w_target"]["rc", s][-3:]) for s in seeds]
     assert all(np.all(np.diff(per50k["r_w_target"]["rc", s][-3:]) > 0) for s in seeds)
-    assert "({} and {} over the last three 50k windows)".format(*rising) in flat
-    # The baselines: seed 0 still throughout, seed 1 still to 400k and walking from 440k.
+    assert "({} and {} and {} over the last three 50k windows)".format(*rising) in flat
+    # The baselines: seeds 0 and 2 still throughout, seed 1 still to 400k and walking from 440k.
     base, aux = per50k["r_base"], per50k["r_aux"]
-    assert (f"(r_base {_span(base['none', 0], 3)} in every 50k window, r_aux "
-            f"{_span(aux['none', 0][1:], 3)} from 50k on)") in flat
+    still = np.concatenate([base["none", s] for s in (0, 2)])
+    chunks = _by_run_of(paths, 1000, "r_base")
+    assert (f"(r_base {_span(still, 3)} in every 50k window, the best 1000-step chunk "
+            f"{chunks['none', 0].max():.3f} (seed 0) and {chunks['none', 2].max():.3f} (seed 2), "
+            f"r_aux {_span(np.concatenate([aux['none', s][1:] for s in (0, 2)]), 3)} "
+            "from 50k on)") in flat
+    assert max(chunks["none", s].max() for s in (0, 2)) < 0.2
     assert (f"(r_base {_span(base['none', 1][:8], 3)} per 50k window, r_aux "
             f"{_span(aux['none', 1][1:8], 3)} from 50k on)") in flat
     walk = _by_run_of(paths, 10_000, "r_base")["none", 1]
@@ -1167,16 +1175,16 @@ def test_the_walker_walk_sac_seed_runs_are_the_metrics():
     assert (f"r_base {walk[44]:.2f} over 440k-450k, then "
             + ", ".join(f"{v:.2f}" for v in walk[45:49]) + f" and {walk[49]:.2f} per 10k window "
             "to 500k") in flat
-    best = _by_run_of(paths, 1000, "r_base")["none", 1].max()
+    best = chunks["none", 1].max()
     assert (f"its best 1000-step chunk {best:.3f}, with r_aux down to {last['r_aux']['none', 1]} "
             "over the last 50k") in flat
     assert f"Its r_w_target, {last['r_w_target']['none', 1]} over the last 50k" in flat
     assert per50k["r_w_target"]["none", 1][-1] == per50k["r_w_target"]["none", 1].max()
     findings = " ".join(_text(FINDINGS).split())
     rc_score = [score["rc", s] for s in seeds]
-    assert (f"SAC, one of two seeds), but for SAC seed 1, which began to walk at about 440k "
+    assert (f"SAC, two of three seeds), but for SAC seed 1, which began to walk at about 440k "
             f"(r_base {walk[49]:.2f} over 490k-500k)") in findings
-    assert (f"within the paper's spread ({np.mean(rc_score):.3f} ± "
+    assert (f"a little below the paper ({np.mean(rc_score):.3f} ± "
             f"{np.std(rc_score, ddof=1):.3f} against 0.84 ± 0.02)") in findings
 
 
