@@ -389,10 +389,16 @@ def _by_run_of(paths, window: int, key: str) -> dict:
     return {run: means for path in paths for run, means in _by_run(path, window, key).items()}
 
 
+def _last(by_run: dict) -> dict:
+    """Per (curriculum, seed): the last of a run's window means, as the READMEs
+    print it (3 decimals)."""
+    return {run: f"{means[-1]:.3f}" for run, means in by_run.items()}
+
+
 def _last_window(path: str, key: str, window: int = 50_000) -> dict:
     """Per (curriculum, seed): a run's mean ``key`` over its last ``window``
     steps, as the READMEs print it (3 decimals)."""
-    return {run: f"{means[-1]:.3f}" for run, means in _by_run(path, window, key).items()}
+    return _last(_by_run(path, window, key))
 
 
 def _pairs(last: dict) -> str:
@@ -985,7 +991,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     assert ("TD3 succeeded in {} (seed 0), {} (seed 1) and {} (seed 2), RC-TD3 in {}, {} and {}"
             .format(*(won["none", s] for s in seeds), *(won["rc", s] for s in seeds))
             ) in " ".join(readme.split())
-    last = {k: {run: f"{v[-1]:.3f}" for run, v in merged(50_000, k).items()}
+    last = {k: _last(merged(50_000, k))
             for k in ("r_w_target", "r_base", "r_aux")}
 
     def pair(key, s):
@@ -1074,7 +1080,7 @@ def _walker_seeds(name: str, seeds):
     flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
     paths = _seed_parts(folder, seeds)
     per50k = {k: _by_run_of(paths, 50_000, k) for k in ("r_w_target", "r_base", "r_aux")}
-    last = {k: {run: f"{v[-1]:.3f}" for run, v in means.items()} for k, means in per50k.items()}
+    last = {k: _last(means) for k, means in per50k.items()}
     return flat, paths, per50k, last
 
 
@@ -1181,7 +1187,7 @@ def test_the_walker_walk_sac_seed_runs_are_the_metrics():
     assert f"Its r_w_target, {last['r_w_target']['none', 1]} over the last 50k" in flat
     assert per50k["r_w_target"]["none", 1][-1] == per50k["r_w_target"]["none", 1].max()
     findings = " ".join(_text(FINDINGS).split())
-    rc_score = [score["rc", s] for s in seeds]
+    rc_score = [per50k["r_w_target"]["rc", s][-1] for s in seeds]
     assert (f"SAC, two of three seeds), but for SAC seed 1, which began to walk at about 440k "
             f"(r_base {walk[49]:.2f} over 490k-500k)") in findings
     assert (f"a little below the paper ({np.mean(rc_score):.3f} ± "
@@ -1208,8 +1214,7 @@ def _cell_metrics(task: str, algo: str) -> list[str]:
 
 def _cell_last_window(task: str, algo: str, key: str) -> dict:
     """``_last_window`` over every program of the cell (its seeds apart)."""
-    return {run: f"{means[-1]:.3f}"
-            for run, means in _by_run_of(_cell_metrics(task, algo), 50_000, key).items()}
+    return _last(_by_run_of(_cell_metrics(task, algo), 50_000, key))
 
 
 def test_the_maniskill_table_is_the_metrics():
