@@ -66,6 +66,10 @@ def test_overrides_are_applied_in_order_and_dirs_are_safe_names(tmp_path):
     args = exp.overrides("mobile-robot", "RC-TD3", ["total_steps=1000"])
     assert args == ["env=mobile-robot", "seeds=3", "w_target=[0.25,0.5,0.75]",
                     "algo=td3", "curriculum=rc", "total_steps=1000"]
+    # A key given again (``--seed``'s seeds=1, a --set) replaces the earlier one.
+    assert exp.overrides("mobile-robot", "SAC", ["seeds=1", "curriculum=rc", "seed=2"]) == [
+        "env=mobile-robot", "w_target=[0.25,0.5,0.75]", "algo=sac", "seeds=1",
+        "curriculum=rc", "seed=2"]
     # The DM Control tasks take their family's overrides: r_aux on the table's scale.
     assert exp.overrides("walker-run", "SAC") == [
         "env=walker-run", "seeds=3", "aux_formulation=normalized", "algo=sac", "curriculum=none"]

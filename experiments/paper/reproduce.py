@@ -95,9 +95,13 @@ class Experiment:
         return None if value is None else str(value)
 
     def overrides(self, env: str, job: str, extra=()) -> list[str]:
-        """The ``rcjax.train`` arguments of one program (later ones win)."""
-        return [f"env={env}", *self.common, *self.per_family.get(envs.family(env), ()),
+        """The ``rcjax.train`` arguments of one program: a key given twice (the
+        experiment's ``seeds=3``, ``--set seeds=1``) is kept once, where it
+        came last, with the later value."""
+        args = [f"env={env}", *self.common, *self.per_family.get(envs.family(env), ()),
                 *self.per_env.get(env, ()), *self.jobs[job], *extra]
+        last = {a.split("=", 1)[0]: i for i, a in enumerate(args)}
+        return [a for i, a in enumerate(args) if last[a.split("=", 1)[0]] == i]
 
     def run_dir(self, root: str, env: str, job: str) -> str:
         """``<root>/<experiment>/<env>/<job>``, the job's label made a safe name."""
@@ -122,7 +126,7 @@ class Experiment:
         return out
 
     def program_overrides(self, env: str, program: Program, extra=()) -> list[str]:
-        """The ``rcjax.train`` arguments of one program (later ones win)."""
+        """The ``rcjax.train`` arguments of one program (``overrides``, a key once)."""
         first = next(iter(program.jobs.values()))
         args = self.overrides(env, first, extra)
         if len(program.jobs) == 1:
