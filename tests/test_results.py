@@ -694,8 +694,8 @@ def test_the_liftpeg_td3_three_seed_runs_are_the_metrics():
     assert f"TD3 seed 1, {-excess:.1f} below it at chunk {chunk}" in readme
     rc = max(c.largest_excess(phase0=True)[0] for c in critics if c.curriculum == "rc")
     assert f"at least {-rc:.1f} under it" in readme
-    assert ("LiftPegUprightMO-v1 and PickCubeMO-v1, one for the other two cells"
-            in " ".join(findings.split()))
+    assert ("for TD3 on LiftPegUprightMO-v1 and PickCubeMO-v1, two for SAC on PickCubeMO-v1, "
+            "one for SAC on LiftPegUprightMO-v1)" in " ".join(findings.split()))
 
 
 def test_the_pullcubetool_td3_three_seed_runs_are_the_metrics():
@@ -970,6 +970,71 @@ def _seed_parts(folder: str, seeds) -> list[str]:
 
 
 PICKCUBE_TD3 = "cpu-2026-12-25-PickCubeMO-v1-td3-200k-3seed"
+PICKCUBE_SAC = "cpu-2026-12-25-PickCubeMO-v1-200k-2seed"
+
+
+def test_the_pickcube_sac_two_seed_runs_are_the_metrics():
+    """The PickCubeMO-v1 SAC two-seed README (a program per seed), its
+    one-seed folder's pointer and the findings: successes, the seed pairs,
+    seed 1's phase 0, critic and switch, and its SAC's lost and regained
+    action-term cut."""
+    folder = os.path.join(RESULTS, PICKCUBE_SAC)
+    flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
+    seeds = (0, 1)
+    paths = _seed_parts(folder, seeds)
+    success, episodes = (_by_run_of(paths, 1000, k) for k in ("success_rate", "episodes"))
+    won = {run: int(round(float((success[run] * episodes[run]).sum()))) for run in success}
+    assert {int(episodes[run].sum()) for run in episodes} == {4000}
+    assert won["rc", 0] == won["rc", 1] == 0
+    assert (f"SAC succeeded in {won['none', 0]} (seed 0) and {won['none', 1]} (seed 1), "
+            "RC-SAC in none") in flat
+    last = {k: _last(_by_run_of(paths, 50_000, k)) for k in ("r_w_target", "r_base", "r_aux")}
+    assert all(float(last["r_w_target"]["rc", s]) < float(last["r_w_target"]["none", s])
+               for s in seeds)
+    assert f"(RC-SAC / SAC: {_pairs(last['r_w_target'])})" in flat
+    assert f"larger actions in both (r_aux {_pairs(last['r_aux'])})" in flat
+    gap = max(abs(float(last["r_base"]["rc", s]) - float(last["r_base"]["none", s]))
+              for s in seeds)
+    assert f"r_base within {gap:.3f} of SAC's ({_pairs(last['r_base'])})" in flat
+    per20k = {k: _by_run_of(paths, 20_000, k) for k in ("r_base", "r_aux", "q_mean")}
+    base, aux, q = per20k["r_base"], per20k["r_aux"], per20k["q_mean"]
+    assert ("r_base {} per 20k window to 140k (seed 0: {} to 120k), against SAC's {:.3f} and "
+            "{:.3f} over 40k-60k".format(", ".join(f"{v:.3f}" for v in base["rc", 1][:7]),
+                                          _span(base["rc", 0][:6], 3), base["none", 0][2],
+                                          base["none", 1][2])) in flat
+    critics = {(c.curriculum, c.seed): c for k in seeds
+               for c in soft_bound.critics(os.path.join(folder, f"seed{k}"))}
+    (e1, c1), (e0, c0) = (critics["rc", s].largest_excess(phase0=True) for s in (1, 0))
+    assert ("mean Q peaked at {:.1f} at chunk {} and stood {:.1f} above the bound at chunk {} "
+            "(seed 0: {:.1f} at chunk {}, {:.1f} above it at chunk {}".format(
+                *critics["rc", 1].peak(), e1, c1, *critics["rc", 0].peak(), e0, c0)) in flat
+    assert {s: _switches(path)[s] for s, path in zip(seeds, paths)} == {0: 114_000, 1: 151_000}
+    streaks = [switch.replay(os.path.join(folder, f"seed{k}"))[0].longest_streak() for k in seeds]
+    assert streaks == [(10, 105_000, 114_000), (10, 142_000, 151_000)]
+    assert ("r_base rose to {:.3f}, {:.3f} and {:.3f} per 20k window from 140k, and r_aux to "
+            "{:.2f}, {:.2f} and {:.2f}".format(*base["rc", 1][7:], *aux["rc", 1][7:])) in flat
+    a1, q1 = aux["none", 1], q["none", 1]
+    assert int(a1[2:].argmin()) + 2 == 5 and int(q1[1:].argmax()) + 1 == 5
+    assert (f"r_aux {a1[3]:.2f} over 60k-80k, then {a1[4]:.2f} and {a1[5]:.2f} (100k-120k), "
+            f"{a1[6]:.2f}, and {max(a1[7:]):.2f} to {min(a1[7:]):.2f} per 20k window from 140k"
+            ) in flat
+    excess, at = critics["none", 1].largest_excess()
+    assert (f"mean Q rose from {q1[3]:.1f} (60k-80k) to {q1[5]:.1f} (100k-120k), "
+            "{:.1f} at chunk {}".format(*critics["none", 1].peak())
+            + f" ({excess:.1f} above its bound at chunk {at}), and fell back to {q1[-1]:.1f}"
+            ) in flat
+    a0 = aux["none", 0]
+    assert (f"SAC held {max(a0[3:7]):.2f} to {min(a0[3:7]):.2f} per 20k window from 60k to "
+            f"140k and {max(a0[7:]):.2f} to {min(a0[7:]):.2f} after, its mean Q at most "
+            "{:.1f} (chunk {})".format(*critics["none", 0].peak())) in flat
+    w = _by_run_of(paths, 1000, "w")
+    assert (f"RC-SAC (w 0-{w['rc', 0][149]:.2f} -> {w['rc', 1][-1]:.2f}-{w['rc', 0][-1]:.2f})"
+            ) in flat and w["rc", 1][149] == 0
+    one = " ".join(_text(os.path.join(RESULTS, "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
+                                      "README.md")).split())
+    assert f"seed 0 of `../{PICKCUBE_SAC}/`" in one and "switched later (151k)" in one
+    assert (f"PickCubeMO-v1's second seed by {e1:.0f} (its two-seed folder)"
+            in " ".join(_text(FINDINGS).split()))
 
 
 def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
@@ -1200,7 +1265,7 @@ MANISKILL_CELLS = {
     ("PullCubeToolMO-v1", "TD3"): "cpu-2026-12-24-PullCubeToolMO-v1-td3-200k-3seed",
     ("PullCubeMO-v1", "SAC"): "cpu-2026-12-24-PullCubeMO-v1-200k-3seed",
     ("PullCubeMO-v1", "TD3"): "cpu-2026-12-24-PullCubeMO-v1-td3-200k-3seed",
-    ("PickCubeMO-v1", "SAC"): "cpu-2026-12-24-PickCubeMO-v1-200k-1seed",
+    ("PickCubeMO-v1", "SAC"): "cpu-2026-12-25-PickCubeMO-v1-200k-2seed",
     ("PickCubeMO-v1", "TD3"): "cpu-2026-12-25-PickCubeMO-v1-td3-200k-3seed",
     ("LiftPegUprightMO-v1", "SAC"): "cpu-2026-12-24-LiftPegUprightMO-v1-200k-1seed",
     ("LiftPegUprightMO-v1", "TD3"): "cpu-2026-12-24-LiftPegUprightMO-v1-td3-200k-3seed",
@@ -1249,9 +1314,10 @@ def test_the_maniskill_table_is_the_metrics():
     assert max(base["TD3"].items(), key=lambda kv: float(kv[1])) == (("rc", 0), "0.260")
     assert max(float(v) for v in base["SAC"].values()) < 0.260
     assert (f"(0.260 over the last 50k; seeds 1 and 2 {base['TD3']['rc', 1]} and "
-            f"{base['TD3']['rc', 2]}; SAC {base['SAC']['none', 0]}, RC-SAC "
-            f"{base['SAC']['rc', 0]}, TD3 {base['TD3']['none', 0]}, {base['TD3']['none', 1]} and "
-            f"{base['TD3']['none', 2]})") in findings
+            f"{base['TD3']['rc', 2]}; SAC {base['SAC']['none', 0]} and {base['SAC']['none', 1]}, "
+            f"RC-SAC {base['SAC']['rc', 0]} and {base['SAC']['rc', 1]}, TD3 "
+            f"{base['TD3']['none', 0]}, {base['TD3']['none', 1]} and {base['TD3']['none', 2]})"
+            ) in findings
     one = {a: _last_window(os.path.join(RESULTS, f"cpu-2026-12-24-PullCubeMO-v1{x}-200k-1seed",
                                         "metrics.csv"), "success_rate")
            for a, x in (("SAC", ""), ("TD3", "-td3"))}
