@@ -973,18 +973,40 @@ PICKCUBE_TD3 = "cpu-2026-12-25-PickCubeMO-v1-td3-200k-3seed"
 PICKCUBE_SAC = "cpu-2026-12-25-PickCubeMO-v1-200k-2seed"
 
 
+def _flat_readme(folder: str) -> str:
+    """A results folder's README on one line, without bold, for its prose."""
+    return " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
+
+
+def _successes(paths) -> dict:
+    """Per (curriculum, seed): the episodes a run of the seed parts succeeded
+    in, after checking that each ran 4,000 (200k steps of 50-step episodes)."""
+    success, episodes = (_by_run_of(paths, 1000, k) for k in ("success_rate", "episodes"))
+    assert {int(episodes[run].sum()) for run in episodes} == {4000}
+    return {run: int(round(float((success[run] * episodes[run]).sum()))) for run in success}
+
+
+def _seed_critics(folder: str, seeds) -> dict:
+    """Per (curriculum, seed): ``soft_bound``'s critic of each seed part's run."""
+    return {(c.curriculum, c.seed): c for k in seeds
+            for c in soft_bound.critics(os.path.join(folder, f"seed{k}"))}
+
+
+def _seed_streaks(folder: str, seeds) -> list:
+    """Per seed part: its curriculum run's longest phase-0 streak, replayed."""
+    return [switch.replay(os.path.join(folder, f"seed{k}"))[0].longest_streak() for k in seeds]
+
+
 def test_the_pickcube_sac_two_seed_runs_are_the_metrics():
     """The PickCubeMO-v1 SAC two-seed README (a program per seed), its
     one-seed folder's pointer and the findings: successes, the seed pairs,
     seed 1's phase 0, critic and switch, and its SAC's lost and regained
     action-term cut."""
     folder = os.path.join(RESULTS, PICKCUBE_SAC)
-    flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
+    flat = _flat_readme(folder)
     seeds = (0, 1)
     paths = _seed_parts(folder, seeds)
-    success, episodes = (_by_run_of(paths, 1000, k) for k in ("success_rate", "episodes"))
-    won = {run: int(round(float((success[run] * episodes[run]).sum()))) for run in success}
-    assert {int(episodes[run].sum()) for run in episodes} == {4000}
+    won = _successes(paths)
     assert won["rc", 0] == won["rc", 1] == 0
     assert (f"SAC succeeded in {won['none', 0]} (seed 0) and {won['none', 1]} (seed 1), "
             "RC-SAC in none") in flat
@@ -1002,14 +1024,13 @@ def test_the_pickcube_sac_two_seed_runs_are_the_metrics():
             "{:.3f} over 40k-60k".format(", ".join(f"{v:.3f}" for v in base["rc", 1][:7]),
                                           _span(base["rc", 0][:6], 3), base["none", 0][2],
                                           base["none", 1][2])) in flat
-    critics = {(c.curriculum, c.seed): c for k in seeds
-               for c in soft_bound.critics(os.path.join(folder, f"seed{k}"))}
+    critics = _seed_critics(folder, seeds)
     (e1, c1), (e0, c0) = (critics["rc", s].largest_excess(phase0=True) for s in (1, 0))
     assert ("mean Q peaked at {:.1f} at chunk {} and stood {:.1f} above the bound at chunk {} "
             "(seed 0: {:.1f} at chunk {}, {:.1f} above it at chunk {}".format(
                 *critics["rc", 1].peak(), e1, c1, *critics["rc", 0].peak(), e0, c0)) in flat
     assert {s: _switches(path)[s] for s, path in zip(seeds, paths)} == {0: 114_000, 1: 151_000}
-    streaks = [switch.replay(os.path.join(folder, f"seed{k}"))[0].longest_streak() for k in seeds]
+    streaks = _seed_streaks(folder, seeds)
     assert streaks == [(10, 105_000, 114_000), (10, 142_000, 151_000)]
     assert ("r_base rose to {:.3f}, {:.3f} and {:.3f} per 20k window from 140k, and r_aux to "
             "{:.2f}, {:.2f} and {:.2f}".format(*base["rc", 1][7:], *aux["rc", 1][7:])) in flat
@@ -1050,9 +1071,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     def merged(window, key):
         return _by_run_of(paths, window, key)
 
-    success, episodes = merged(1000, "success_rate"), merged(1000, "episodes")
-    won = {run: int(round(float((success[run] * episodes[run]).sum()))) for run in success}
-    assert {int(episodes[run].sum()) for run in episodes} == {4000}
+    won = _successes(paths)
     assert ("TD3 succeeded in {} (seed 0), {} (seed 1) and {} (seed 2), RC-TD3 in {}, {} and {}"
             .format(*(won["none", s] for s in seeds), *(won["rc", s] for s in seeds))
             ) in " ".join(readme.split())
@@ -1087,8 +1106,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
     loss, q = per10k["critic_loss"]["none", 1], per10k["q_mean"]["none", 1]
     assert (f"critic loss rose from {loss[1]:.3f} (10k-20k) to {loss[-1]:.3f} (190k-200k), and "
             f"its mean Q from {q[10]:.1f} (100k-110k) to {q[-1]:.1f} (190k-200k)") in flat
-    critics = {(c.curriculum, c.seed): c for k in seeds
-               for c in soft_bound.critics(os.path.join(folder, f"seed{k}"))}
+    critics = _seed_critics(folder, seeds)
     peak, chunk = critics["none", 1].peak()
     excess, _ = critics["none", 1].largest_excess()
     assert chunk == 200 and f"{peak:.1f} at chunk 200, {-excess:.1f} below" in flat
@@ -1106,7 +1124,7 @@ def test_the_pickcube_td3_three_seed_runs_are_the_metrics():
             "after a peak of {:.1f} at chunk {}".format(*critics["none", 2].peak())) in flat
     assert {k: _switches(path)[k] for k, path in enumerate(paths)} == \
         {0: 105_000, 1: 105_000, 2: 103_000}
-    streaks = [switch.replay(os.path.join(folder, f"seed{k}"))[0].longest_streak() for k in seeds]
+    streaks = _seed_streaks(folder, seeds)
     assert streaks == [(10, 96_000, 105_000), (10, 96_000, 105_000), (10, 94_000, 103_000)]
     base = per10k["r_base"]
     best = {s: (base["rc", s].max(), int(base["rc", s].argmax())) for s in seeds}
@@ -1142,7 +1160,7 @@ def _walker_seeds(name: str, seeds):
     parts' metrics, their 50k-window means of the three rewards and the last
     of these as the READMEs print them."""
     folder = os.path.join(RESULTS, name)
-    flat = " ".join(_text(os.path.join(folder, "README.md")).replace("**", "").split())
+    flat = _flat_readme(folder)
     paths = _seed_parts(folder, seeds)
     per50k = {k: _by_run_of(paths, 50_000, k) for k in ("r_w_target", "r_base", "r_aux")}
     last = {k: _last(means) for k, means in per50k.items()}
